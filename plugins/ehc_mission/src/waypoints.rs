@@ -1,0 +1,328 @@
+//! Scripted waypoint mission: fly to each waypoint, hold there, optionally with the bee sound,
+//! optionally land.
+//!
+//! Guidance: the horizontal speed toward the waypoint is the smallest of the cruise speed, a
+//! proportional term `k_p·d` and the braking profile `√(2·a_brake·d)`, so the drone arrives
+//! without overshoot; altitude is a proportional loop; the nose turns toward the direction of
+//! travel on long legs. A waypoint is reached when the drone is within the acceptance radius
+//! (horizontal and vertical) and nearly stopped.
+use bevy::prelude::*;
+use ehc_core::config::{Validate, Validator};
+use ehc_core::prelude::*;
+use serde::Deserialize;
+
+/// One waypoint.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Waypoint {
+    /// Position, ENU metres (east, north, height above ground).
+    pub position_m: [f32; 3],
+    /// Time to hold once reached, seconds.
+    #[serde(default)]
+    pub hold_s: f32,
+    /// Bee sound on while travelling to and holding at this waypoint.
+    #[serde(default)]
+    pub bee_sound: bool,
+    /// Land here (descend until on the ground) instead of holding.
+    #[serde(default)]
+    pub land: bool,
+}
+
+/// `[mission]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MissionConfig {
+    /// Cruise speed, m/s.
+    pub cruise_speed_m_s: f32,
+    /// Acceptance radius, metres.
+    pub acceptance_radius_m: f32,
+    /// Speed under which a drone at a waypoint counts as stopped, m/s.
+    pub arrival_speed_m_s: f32,
+    /// Horizontal position gain, 1/s.
+    pub position_gain: f32,
+    /// Braking deceleration used to plan arrival, m/s².
+    pub braking_m_s2: f32,
+    /// Vertical position gain, 1/s.
+    pub altitude_gain: f32,
+    /// Climb/descent speed limit used by guidance, m/s.
+    pub vertical_speed_m_s: f32,
+    /// Landing descent speed, m/s.
+    pub landing_speed_m_s: f32,
+    /// Heading gain, 1/s.
+    pub heading_gain: f32,
+    /// Turn toward the travel direction on legs longer than this, metres.
+    pub face_travel_beyond_m: f32,
+    /// The waypoints, flown in order.
+    #[serde(default)]
+    pub waypoints: Vec<Waypoint>,
+}
+
+impl Default for MissionConfig {
+    fn default() -> Self {
+        Self {
+            cruise_speed_m_s: 10.0,
+            acceptance_radius_m: 1.0,
+            arrival_speed_m_s: 0.5,
+            position_gain: 0.5,
+            braking_m_s2: 1.5,
+            altitude_gain: 0.8,
+            vertical_speed_m_s: 3.0,
+            landing_speed_m_s: 1.0,
+            heading_gain: 1.5,
+            face_travel_beyond_m: 10.0,
+            waypoints: Vec::new(),
+        }
+    }
+}
+
+impl Validate for MissionConfig {
+    fn validate(&self, v: &mut Validator) {
+        v.range("cruise_speed_m_s", self.cruise_speed_m_s.into(), 0.1, 40.0);
+        v.range("acceptance_radius_m", self.acceptance_radius_m.into(), 0.1, 100.0);
+        v.range("arrival_speed_m_s", self.arrival_speed_m_s.into(), 0.01, 10.0);
+        v.range("position_gain", self.position_gain.into(), 0.01, 10.0);
+        v.range("braking_m_s2", self.braking_m_s2.into(), 0.1, 10.0);
+        v.range("altitude_gain", self.altitude_gain.into(), 0.01, 10.0);
+        v.range("vertical_speed_m_s", self.vertical_speed_m_s.into(), 0.1, 20.0);
+        v.range("landing_speed_m_s", self.landing_speed_m_s.into(), 0.1, 5.0);
+        v.range("heading_gain", self.heading_gain.into(), 0.0, 10.0);
+        v.range("face_travel_beyond_m", self.face_travel_beyond_m.into(), 0.0, 10_000.0);
+        for (i, w) in self.waypoints.iter().enumerate() {
+            v.range(&format!("waypoints[{i}].hold_s"), w.hold_s.into(), 0.0, 86_400.0);
+            v.range(&format!("waypoints[{i}].position_m[2]"), w.position_m[2].into(), 0.0, 500.0);
+        }
+    }
+}
+
+/// Progress through the waypoints.
+#[derive(Resource, Debug, Clone, PartialEq, Default)]
+pub struct ScriptedMission {
+    /// Index of the current waypoint (== len when complete).
+    pub current: usize,
+    /// Seconds held at the current waypoint so far, once reached.
+    pub held_s: Option<f32>,
+    /// All waypoints done.
+    pub complete: bool,
+}
+
+/// Public sets of the mission.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum MissionSystems {
+    /// Decide which waypoint is active (`Decide`).
+    Advance,
+    /// Produce the velocity and sound commands (`Control`).
+    Command,
+}
+
+/// Flies `[mission.waypoints]`.
+pub struct ScriptedMissionPlugin(pub MissionConfig);
+
+/// The mission's configuration as a resource.
+#[derive(Resource, Debug, Clone)]
+pub struct MissionConfigRes(pub MissionConfig);
+
+impl Plugin for ScriptedMissionPlugin {
+    fn build(&self, app: &mut App) {
+        app.insert_resource(MissionConfigRes(self.0.clone()))
+            .init_resource::<ScriptedMission>()
+            .configure_sets(FixedUpdate, MissionSystems::Advance.in_set(EhcPhase::Decide))
+            .configure_sets(FixedUpdate, MissionSystems::Command.in_set(EhcPhase::Control))
+            .add_systems(FixedUpdate, advance_waypoints.in_set(MissionSystems::Advance))
+            .add_systems(FixedUpdate, command_waypoint.in_set(MissionSystems::Command));
+    }
+}
+
+/// Compass heading (clockwise from north) of the ENU direction `d`.
+fn compass_of(d: Vec2) -> f32 {
+    d.x.atan2(d.y)
+}
+
+fn wrap(a: f32) -> f32 {
+    (a + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI
+}
+
+fn advance_waypoints(
+    mut states: MessageReader<VehicleState>,
+    config: Res<MissionConfigRes>,
+    mut mission: ResMut<ScriptedMission>,
+    step: Res<ControlStep>,
+    mut events: MessageWriter<MissionEvent>,
+) {
+    let Some(state) = states.read().last() else {
+        return;
+    };
+    let c = &config.0;
+    if mission.complete {
+        return;
+    }
+    let Some(wp) = c.waypoints.get(mission.current) else {
+        mission.complete = true;
+        events.write(MissionEvent {
+            stamp_s: step.elapsed_s(),
+            kind: "mission_complete".into(),
+            reason: "no waypoints left".into(),
+        });
+        return;
+    };
+    let target = Vec3::from_array(wp.position_m);
+    let d = target - state.position_m;
+    let arrived = if wp.land {
+        state.landed && Vec2::new(d.x, d.y).length() < 5.0 * c.acceptance_radius_m && state.stamp_s > 1.0
+    } else {
+        Vec2::new(d.x, d.y).length() < c.acceptance_radius_m
+            && d.z.abs() < c.acceptance_radius_m
+            && state.velocity_m_s.length() < c.arrival_speed_m_s
+    };
+    let dt = step.dt_s as f32;
+    match (&mut mission.held_s, arrived) {
+        (None, true) => {
+            mission.held_s = Some(0.0);
+            let kind = if wp.land { "landed" } else { "waypoint_reached" };
+            events.write(MissionEvent {
+                stamp_s: step.elapsed_s(),
+                kind: kind.into(),
+                reason: format!("waypoint {} at {:?} reached", mission.current, wp.position_m),
+            });
+        }
+        (Some(held), _) => *held += dt,
+        (None, false) => {}
+    }
+    if mission.held_s.is_some_and(|h| h >= wp.hold_s) {
+        mission.current += 1;
+        mission.held_s = None;
+    }
+}
+
+fn command_waypoint(
+    mut states: MessageReader<VehicleState>,
+    config: Res<MissionConfigRes>,
+    mission: Res<ScriptedMission>,
+    mut velocity_out: MessageWriter<VelocityCommand>,
+    mut sound_out: MessageWriter<SoundCommand>,
+) {
+    let Some(state) = states.read().last() else {
+        return;
+    };
+    let c = &config.0;
+    let Some(wp) = c.waypoints.get(mission.current) else {
+        sound_out.write(SoundCommand { on: false });
+        if !state.landed {
+            velocity_out.write(VelocityCommand::HOLD);
+        }
+        return;
+    };
+    sound_out.write(SoundCommand { on: wp.bee_sound });
+    let target = Vec3::from_array(wp.position_m);
+    let d = target - state.position_m;
+    let horizontal = Vec2::new(d.x, d.y);
+    let dist = horizontal.length();
+    let speed = c.cruise_speed_m_s.min(c.position_gain * dist).min((2.0 * c.braking_m_s2 * dist).sqrt());
+    let v_enu = horizontal.normalize_or_zero() * speed;
+    let up = if wp.land {
+        -c.landing_speed_m_s
+    } else {
+        (c.altitude_gain * d.z).clamp(-c.vertical_speed_m_s, c.vertical_speed_m_s)
+    };
+    // ENU velocity to body forward/right at the current compass heading.
+    let h = state.heading_rad;
+    let forward = Vec2::new(h.sin(), h.cos());
+    let right = Vec2::new(h.cos(), -h.sin());
+    let yaw_rate = if dist > c.face_travel_beyond_m && !wp.land {
+        c.heading_gain * wrap(compass_of(horizontal) - h)
+    } else {
+        0.0
+    };
+    velocity_out.write(VelocityCommand {
+        forward_m_s: v_enu.dot(forward),
+        right_m_s: v_enu.dot(right),
+        up_m_s: up,
+        yaw_rate_rad_s: yaw_rate,
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn heading_helpers() {
+        assert!((compass_of(Vec2::new(1.0, 0.0)) - std::f32::consts::FRAC_PI_2).abs() < 1e-6);
+        assert!(compass_of(Vec2::new(0.0, 1.0)).abs() < 1e-6);
+        assert!(
+            (wrap(3.0 * std::f32::consts::PI) - std::f32::consts::PI).abs() < 1e-5
+                || (wrap(3.0 * std::f32::consts::PI) + std::f32::consts::PI).abs() < 1e-5
+        );
+    }
+
+    /// A point-mass "vehicle" that flies the commands exactly: the guidance alone must converge.
+    #[test]
+    fn guidance_reaches_waypoints_in_order_on_an_ideal_vehicle() {
+        let mut config = MissionConfig::default();
+        config.waypoints = vec![
+            Waypoint { position_m: [0.0, 0.0, 20.0], hold_s: 1.0, bee_sound: false, land: false },
+            Waypoint { position_m: [300.0, 400.0, 20.0], hold_s: 2.0, bee_sound: true, land: false },
+        ];
+        let mut app = App::new();
+        app.add_plugins((MinimalPlugins, EhcCorePlugin::simulated(30.0, 1)))
+            .add_plugins(ScriptedMissionPlugin(config));
+        #[derive(Resource, Default)]
+        struct Ideal {
+            p: Vec3,
+            heading: f32,
+            reached: Vec<String>,
+            sound: bool,
+        }
+        app.init_resource::<Ideal>();
+        app.add_systems(
+            FixedUpdate,
+            (|ideal: Res<Ideal>, step: Res<ControlStep>, mut out: MessageWriter<VehicleState>| {
+                out.write(VehicleState {
+                    stamp_s: step.elapsed_s(),
+                    position_m: ideal.p,
+                    velocity_m_s: Vec3::ZERO,
+                    attitude: Quat::IDENTITY,
+                    heading_rad: ideal.heading,
+                    battery: Default::default(),
+                    armed: true,
+                    landed: false,
+                });
+            })
+            .in_set(EhcPhase::Sense),
+        );
+        app.add_systems(
+            FixedUpdate,
+            (|mut ideal: ResMut<Ideal>,
+              mut cmds: MessageReader<VelocityCommand>,
+              mut snd: MessageReader<SoundCommand>,
+              mut ev: MessageReader<MissionEvent>,
+              step: Res<ControlStep>| {
+                let dt = step.dt_s as f32;
+                for c in cmds.read() {
+                    let h = ideal.heading;
+                    let fwd = Vec2::new(h.sin(), h.cos());
+                    let right = Vec2::new(h.cos(), -h.sin());
+                    let v = fwd * c.forward_m_s + right * c.right_m_s;
+                    ideal.p += Vec3::new(v.x, v.y, c.up_m_s) * dt;
+                    ideal.heading += c.yaw_rate_rad_s * dt;
+                }
+                if let Some(s) = snd.read().last() {
+                    ideal.sound = s.on;
+                }
+                let kinds: Vec<String> = ev.read().map(|e| e.kind.clone()).collect();
+                ideal.reached.extend(kinds);
+            })
+            .in_set(EhcPhase::Act),
+        );
+        let mut sound_seen = false;
+        for _ in 0..30 * 200 {
+            app.update();
+            sound_seen |= app.world().resource::<Ideal>().sound;
+        }
+        let ideal = app.world().resource::<Ideal>();
+        assert_eq!(ideal.reached, vec!["waypoint_reached", "waypoint_reached", "mission_complete"]);
+        assert!((ideal.p - Vec3::new(300.0, 400.0, 20.0)).length() < 1.0, "{}", ideal.p);
+        assert!(sound_seen);
+        assert!(!ideal.sound, "sound off once the mission is complete");
+        assert!(app.world().resource::<ScriptedMission>().complete);
+    }
+}

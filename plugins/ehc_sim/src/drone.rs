@@ -1,0 +1,177 @@
+//! The simulated hexacopter: a rapier rigid body flown by [`InnerLoop`], with battery and wind.
+//!
+//! `Act`: drains `VelocityCommand` and `SoundCommand`, runs the inner loop, sets thrust, drag and
+//! attitude rate on the body. `Sense`: publishes `VehicleState` as a flight controller would.
+use bevy::prelude::*;
+use bevy_rapier3d::prelude::*;
+use ehc_core::prelude::*;
+use ehc_core::world::WorldConfig;
+
+use crate::battery::Battery;
+use crate::inner_loop::{GRAVITY_M_S2, InnerLoop, enu_yaw};
+use crate::wind::Wind;
+use crate::world::SimConfigRes;
+
+/// The simulated drone's flight-controller state.
+#[derive(Component, Debug, Clone)]
+pub struct SimDrone {
+    /// The velocity-setpoint inner loop.
+    pub inner_loop: InnerLoop,
+    /// The pack.
+    pub battery: Battery,
+    /// The setpoint being flown.
+    pub command: VelocityCommand,
+    /// Seconds since the last setpoint arrived.
+    pub command_age_s: f32,
+    /// Motors armed.
+    pub armed: bool,
+    /// On the ground.
+    pub landed: bool,
+    /// Seconds spent landed with no climb asked (disarms after [`DISARM_AFTER_S`]).
+    pub landed_idle_s: f32,
+    /// Thrust this step, N.
+    pub thrust_n: f32,
+    /// Bee-sound emitter on.
+    pub bee_sound_on: bool,
+    /// Ground distance flown, metres.
+    pub distance_flown_m: f32,
+}
+
+/// The simulated wind field.
+#[derive(Resource, Debug, Clone)]
+pub struct SimWind(pub Wind);
+
+/// A landed drone with no climb command disarms after this long, seconds (PX4's COM_DISARM_LAND
+/// default is 2 s).
+pub const DISARM_AFTER_S: f32 = 2.0;
+
+/// Height of the body's centre above the ground under which it counts as landed, beyond its half
+/// height, metres.
+const LANDED_MARGIN_M: f32 = 0.05;
+
+/// Startup: spawn the drone on its home pad, nose north.
+pub fn spawn_drone(mut commands: Commands, sim: Res<SimConfigRes>, world: Res<WorldConfig>) {
+    let c = &sim.0.drone;
+    let [hx, hy, hz] = c.half_extents_m;
+    let hover_thrust_n = c.mass_kg * GRAVITY_M_S2;
+    let start = Vec3::new(world.home_m[0], world.home_m[1], hz + c.start_height_m);
+    commands.spawn((
+        SimDrone {
+            inner_loop: InnerLoop::new(c.clone()),
+            battery: Battery::new(sim.0.battery.clone(), hover_thrust_n),
+            command: VelocityCommand::HOLD,
+            command_age_s: f32::INFINITY,
+            armed: false,
+            landed: true,
+            landed_idle_s: 0.0,
+            thrust_n: 0.0,
+            bee_sound_on: false,
+            distance_flown_m: 0.0,
+        },
+        RigidBody::Dynamic,
+        Collider::cuboid(hx, hy, hz),
+        ColliderMassProperties::MassProperties(MassProperties {
+            local_center_of_mass: Vec3::ZERO,
+            mass: c.mass_kg,
+            principal_inertia_local_frame: Quat::IDENTITY,
+            principal_inertia: Vec3::from_array(c.inertia_kg_m2),
+        }),
+        Friction::coefficient(0.8),
+        Velocity::zero(),
+        ExternalForce::default(),
+        Sleeping::disabled(),
+        Transform::from_translation(start).with_rotation(Quat::from_rotation_z(std::f32::consts::FRAC_PI_2)),
+    ));
+}
+
+/// `Act`: fly the latest setpoint.
+#[allow(clippy::type_complexity)]
+pub fn fly_drone(
+    mut commands_in: MessageReader<VelocityCommand>,
+    mut sound_in: MessageReader<SoundCommand>,
+    mut drones: Query<(&mut SimDrone, &Transform, &mut Velocity, &mut ExternalForce)>,
+    mut wind: ResMut<SimWind>,
+    sim: Res<SimConfigRes>,
+    step: Res<ControlStep>,
+) {
+    let dt = step.dt_s as f32;
+    wind.0.step(dt);
+    let latest = commands_in.read().last().copied();
+    let sound = sound_in.read().last().copied();
+    let Ok((mut drone, transform, mut velocity, mut force)) = drones.single_mut() else {
+        return;
+    };
+    let drone = &mut *drone;
+    if let Some(s) = sound {
+        drone.bee_sound_on = s.on;
+    }
+    match latest {
+        Some(cmd) if cmd.is_finite() => {
+            drone.command = cmd;
+            drone.command_age_s = 0.0;
+        }
+        _ => drone.command_age_s += dt,
+    }
+    // Lost setpoint stream: hold (PX4 offboard-loss behaviour, COM_OBL_RC_ACT "hold").
+    if drone.command_age_s > sim.0.drone.command_timeout_s {
+        drone.command = VelocityCommand::HOLD;
+    }
+
+    let height = transform.translation.z - sim.0.drone.half_extents_m[2];
+    drone.landed = height < LANDED_MARGIN_M && velocity.linear.length() < 0.3;
+    let wants_climb = drone.command.up_m_s > 0.1;
+    if drone.landed && !wants_climb {
+        drone.landed_idle_s += dt;
+        if drone.landed_idle_s > DISARM_AFTER_S {
+            drone.armed = false;
+        }
+    } else {
+        drone.landed_idle_s = 0.0;
+    }
+    if wants_climb && drone.landed && !drone.battery.is_empty() {
+        drone.armed = true;
+    }
+
+    let air_velocity = velocity.linear - wind.0.velocity();
+    let drag = -air_velocity * air_velocity.length() * drone.inner_loop.drag_coefficient();
+    let motors_on = drone.armed && !drone.battery.is_empty() && !(drone.landed && !wants_climb);
+    if motors_on {
+        let act = drone.inner_loop.step(&drone.command, velocity.linear, transform.rotation, dt);
+        drone.thrust_n = act.thrust_n;
+        velocity.angular = act.angular_velocity;
+    } else {
+        drone.inner_loop.reset();
+        drone.thrust_n = 0.0;
+        if drone.landed {
+            velocity.angular = Vec3::ZERO;
+        }
+    }
+    force.force = transform.rotation * Vec3::Z * drone.thrust_n + drag;
+    force.torque = Vec3::ZERO;
+    let armed = drone.armed;
+    let thrust = drone.thrust_n;
+    drone.battery.step(thrust, armed, step.dt_s);
+    let ground_speed = Vec2::new(velocity.linear.x, velocity.linear.y).length();
+    drone.distance_flown_m += ground_speed * dt;
+}
+
+/// `Sense`: publish the drone's state as its flight controller reports it.
+pub fn publish_vehicle_state(
+    drones: Query<(&SimDrone, &Transform, &Velocity)>,
+    step: Res<ControlStep>,
+    mut out: MessageWriter<VehicleState>,
+) {
+    for (drone, transform, velocity) in &drones {
+        let yaw = enu_yaw(transform.rotation);
+        out.write(VehicleState {
+            stamp_s: step.elapsed_s(),
+            position_m: transform.translation,
+            velocity_m_s: velocity.linear,
+            attitude: transform.rotation,
+            heading_rad: (std::f32::consts::FRAC_PI_2 - yaw).rem_euclid(std::f32::consts::TAU),
+            battery: drone.battery.state(),
+            armed: drone.armed,
+            landed: drone.landed,
+        });
+    }
+}

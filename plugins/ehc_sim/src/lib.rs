@@ -1,0 +1,132 @@
+//! # ehc_sim — the simulated world backend
+//!
+//! A headless, deterministic world for ehc's autonomy: a local ENU frame anchored at the ground
+//! base, flat ground, the farm's protected area, the drone's home pad, a rapier rigid-body
+//! hexacopter flown through a velocity-setpoint inner loop ([`inner_loop`]) with battery
+//! ([`battery`]) and wind ([`wind`]), and elephant families ([`behaviour`], [`reaction`]) that
+//! walk, raid crops and run from the drone's bee sound. It is a *backend*: it feeds `Sense` and
+//! drains `Act`, exactly as the hardware backends do, so autonomy plugins never depend on it.
+//!
+//! World frame: ENU, metres (x east, y north, z up); rapier's gravity is set along −z.
+//!
+//! # Reads
+//! `VelocityCommand`, `SoundCommand` (in `Act`); resources [`SimConfigRes`],
+//! `ehc_core::world::WorldConfig`, `ehc_core::SeededRng` (streams `sim.wind`,
+//! `sim.elephants.walk`, `sim.elephants.reaction`, `sim.elephants.spawn`).
+//!
+//! # Writes
+//! `VehicleState` (in `Sense`); resource [`GroundTruth`] (every step, after physics); rapier
+//! bodies and forces.
+//!
+//! # Runs in
+//! | set | schedule / phase | what |
+//! |---|---|---|
+//! | [`SimSystems::PublishSensors`] | `FixedUpdate` / `EhcPhase::Sense` | vehicle state |
+//! | [`SimSystems::ApplyCommands`] | `FixedUpdate` / `EhcPhase::Act` | drone inner loop, battery, wind |
+//! | [`SimSystems::WorldDynamics`] | `FixedUpdate` / `EhcPhase::Act`, after commands | elephants |
+//! | rapier `PhysicsSet`s | `FixedPostUpdate` | physics step |
+//! | [`SimSystems::RecordTruth`] | `FixedPostUpdate`, after rapier's writeback | [`GroundTruth`] |
+//!
+//! # Configuration
+//! `[sim]` ([`SimConfig`]) and `[world]` of `configs/default.toml`.
+//!
+//! # Example
+//! ```no_run
+//! use bevy::prelude::*;
+//! use ehc_core::prelude::*;
+//! # fn configs() -> (ehc_sim::SimConfig, WorldConfig) { unimplemented!() }
+//! let (sim, world) = configs();
+//! let mut app = App::new();
+//! app.add_plugins((MinimalPlugins, bevy::transform::TransformPlugin, EhcCorePlugin::simulated(30.0, 1)))
+//!     .add_plugins(ehc_sim::SimPlugin { sim, world });
+//! app.update();
+//! ```
+
+pub mod battery;
+pub mod behaviour;
+pub mod config;
+pub mod drone;
+pub mod elephants;
+pub mod ground_truth;
+pub mod inner_loop;
+pub mod reaction;
+pub mod wind;
+pub mod world;
+
+use bevy::prelude::*;
+use bevy_rapier3d::prelude::*;
+use ehc_core::prelude::*;
+
+pub use config::SimConfig;
+pub use drone::SimDrone;
+pub use elephants::{Elephant, Families};
+pub use ground_truth::{DroneTruth, ElephantTruth, GroundTruth};
+pub use world::SimConfigRes;
+
+/// The simulator's public system sets (see the crate docs for where each runs).
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SimSystems {
+    /// Publish simulated sensor data.
+    PublishSensors,
+    /// Apply commands to the drone.
+    ApplyCommands,
+    /// Move the rest of the world (elephants).
+    WorldDynamics,
+    /// Record ground truth after physics.
+    RecordTruth,
+}
+
+/// The simulated world backend. Needs `EhcCorePlugin` and Bevy's `TransformPlugin`.
+pub struct SimPlugin {
+    /// `[sim]`.
+    pub sim: SimConfig,
+    /// `[world]`.
+    pub world: WorldConfig,
+}
+
+impl Plugin for SimPlugin {
+    fn build(&self, app: &mut App) {
+        let step_s = app
+            .world()
+            .get_resource::<Time<Fixed>>()
+            .map(|t| t.timestep().as_secs_f32())
+            .expect("ehc_sim::SimPlugin needs EhcCorePlugin added first");
+        let seeds = *app.world().resource::<SeededRng>();
+        app.insert_resource(SimConfigRes(self.sim.clone()))
+            .insert_resource(self.world.clone())
+            .insert_resource(drone::SimWind(wind::Wind::new(&self.sim.wind, seeds.stream("sim.wind"))))
+            .insert_resource(elephants::ElephantRng {
+                walk: seeds.stream("sim.elephants.walk"),
+                reaction: seeds.stream("sim.elephants.reaction"),
+            })
+            .init_resource::<Families>()
+            .init_resource::<GroundTruth>()
+            // One physics step of exactly the control period per fixed step.
+            .insert_resource(TimestepMode::Fixed { dt: step_s, substeps: 1 })
+            .add_plugins(RapierPhysicsPlugin::<NoUserData>::default().in_schedule(FixedPostUpdate))
+            .add_systems(
+                Startup,
+                (world::spawn_static_world, drone::spawn_drone, elephants::spawn_elephants, set_gravity),
+            )
+            .configure_sets(FixedUpdate, SimSystems::PublishSensors.in_set(EhcPhase::Sense))
+            .configure_sets(
+                FixedUpdate,
+                (SimSystems::ApplyCommands, SimSystems::WorldDynamics)
+                    .chain()
+                    .in_set(EhcPhase::Act)
+                    .after(ehc_flight::FlightSystems::Guard),
+            )
+            .configure_sets(FixedPostUpdate, SimSystems::RecordTruth.after(PhysicsSet::Writeback))
+            .add_systems(FixedUpdate, drone::publish_vehicle_state.in_set(SimSystems::PublishSensors))
+            .add_systems(FixedUpdate, drone::fly_drone.in_set(SimSystems::ApplyCommands))
+            .add_systems(FixedUpdate, elephants::move_elephants.in_set(SimSystems::WorldDynamics))
+            .add_systems(FixedPostUpdate, ground_truth::record_ground_truth.in_set(SimSystems::RecordTruth));
+    }
+}
+
+/// ENU world: gravity along −z.
+fn set_gravity(mut configs: Query<&mut RapierConfiguration>) {
+    for mut c in &mut configs {
+        c.gravity = Vec3::new(0.0, 0.0, -inner_loop::GRAVITY_M_S2);
+    }
+}

@@ -1,0 +1,37 @@
+//! Assembling the application: the autonomy plugins every backend shares, plus one backend.
+use bevy::prelude::*;
+use bevy::state::app::StatesPlugin;
+use bevy::transform::TransformPlugin;
+use ehc_core::EhcCorePlugin;
+use ehc_flight::FlightEnvelopePlugin;
+use ehc_mission::ScriptedMissionPlugin;
+use ehc_sim::SimPlugin;
+
+use crate::config::EhcConfig;
+use crate::record::RunRecorderPlugin;
+
+/// The autonomy stack, identical on hardware and in simulation: everything between `Sense` and
+/// `Act`. Backends are added beside it.
+pub struct EhcAutonomyPlugins<'a>(pub &'a EhcConfig);
+
+impl EhcAutonomyPlugins<'_> {
+    /// Add the autonomy plugins to `app`.
+    pub fn add_to(&self, app: &mut App) {
+        let cfg = self.0;
+        app.add_plugins(FlightEnvelopePlugin(cfg.flight.clone()))
+            .add_plugins(ScriptedMissionPlugin(cfg.mission.clone()));
+    }
+}
+
+/// A headless app running `cfg` against the simulated world, recording the run.
+pub fn sim_app(cfg: &EhcConfig) -> App {
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, StatesPlugin, TransformPlugin))
+        .add_plugins(EhcCorePlugin { config: cfg.core.clone() });
+    EhcAutonomyPlugins(cfg).add_to(&mut app);
+    app.add_plugins(SimPlugin { sim: cfg.sim.clone(), world: cfg.world.clone() })
+        .add_plugins(RunRecorderPlugin);
+    app.finish();
+    app.cleanup();
+    app
+}

@@ -1,0 +1,113 @@
+//! The whole configuration of a run: every plugin's section, loaded from `configs/default.toml`
+//! overlaid by a scenario file (see `ehc_core::config` for the rules and error messages).
+use std::path::{Path, PathBuf};
+
+use ehc_core::config::{ConfigError, Validate, Validator, load_layered};
+use ehc_core::{CoreConfig, world::WorldConfig};
+use ehc_flight::FlightEnvelope;
+use ehc_mission::MissionConfig;
+use ehc_sim::SimConfig;
+use serde::Deserialize;
+
+/// `[scenario]`: what this run is.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioInfo {
+    /// Short name, used in the report.
+    pub name: String,
+    /// One line on what it shows.
+    pub description: String,
+    /// Simulated duration limit, seconds.
+    pub duration_s: f64,
+    /// End the run once the mission is complete and the drone has disarmed on the ground.
+    pub stop_when_landed: bool,
+}
+
+/// `[output]`: what a run writes.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputConfig {
+    /// Rows per simulated second in `trajectories.csv` (the step rate at most).
+    pub trajectory_rate_hz: f64,
+    /// Side of the square map plot, pixels.
+    pub map_size_px: u32,
+}
+
+/// Every section of a run's configuration.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EhcConfig {
+    /// `[scenario]`.
+    pub scenario: ScenarioInfo,
+    /// `[core]`.
+    pub core: CoreConfig,
+    /// `[world]`.
+    pub world: WorldConfig,
+    /// `[flight]`.
+    pub flight: FlightEnvelope,
+    /// `[mission]`.
+    pub mission: MissionConfig,
+    /// `[sim]`.
+    pub sim: SimConfig,
+    /// `[output]`.
+    pub output: OutputConfig,
+}
+
+impl Validate for ScenarioInfo {
+    fn validate(&self, v: &mut Validator) {
+        v.range("duration_s", self.duration_s, 1.0, 7.0 * 86_400.0);
+        if self.name.trim().is_empty() {
+            v.fail("name", "must not be empty");
+        }
+    }
+}
+
+impl Validate for OutputConfig {
+    fn validate(&self, v: &mut Validator) {
+        v.range("trajectory_rate_hz", self.trajectory_rate_hz, 0.01, 1000.0);
+        v.range("map_size_px", self.map_size_px.into(), 200.0, 4000.0);
+    }
+}
+
+impl Validate for EhcConfig {
+    fn validate(&self, v: &mut Validator) {
+        v.section("scenario", &self.scenario);
+        v.section("core", &self.core);
+        v.section("world", &self.world);
+        v.section("flight", &self.flight);
+        v.section("mission", &self.mission);
+        v.section("sim", &self.sim);
+        v.section("output", &self.output);
+    }
+}
+
+/// Where the project's files are: the working directory if it holds `configs/`, else the source
+/// tree this binary was built from.
+pub fn project_root() -> PathBuf {
+    if Path::new("configs/default.toml").exists() {
+        PathBuf::from(".")
+    } else {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    }
+}
+
+/// `configs/default.toml` under [`project_root`].
+pub fn default_config_path() -> PathBuf {
+    project_root().join("configs/default.toml")
+}
+
+/// `configs/scenarios/default.toml` under [`project_root`].
+pub fn default_scenario_path() -> PathBuf {
+    project_root().join("configs/scenarios/default.toml")
+}
+
+/// Load `base` overlaid by `scenario`.
+pub fn load(base: &Path, scenario: Option<&Path>) -> Result<EhcConfig, ConfigError> {
+    load_layered(base, scenario)
+}
+
+/// Load the default configuration overlaid by `scenario` (by default the default scenario).
+pub fn load_scenario(scenario: Option<&Path>) -> Result<EhcConfig, ConfigError> {
+    let default = default_scenario_path();
+    load(&default_config_path(), Some(scenario.unwrap_or(&default)))
+}

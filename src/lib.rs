@@ -1,0 +1,18 @@
+//! # ehc — drones that keep wild elephants out of farms
+//!
+//! The application crate: it composes the plugins under `plugins/` into one Bevy app, loads the
+//! layered configuration, runs simulated scenarios and writes their report, trajectory log and
+//! map. The CLI (`src/main.rs`) is a thin layer over [`run::run_scenario`].
+//!
+//! * [`config`] — the whole configuration, `configs/default.toml` + a scenario overlay.
+//! * [`app`] — the autonomy plugins (shared by every backend) plus the simulated backend.
+//! * [`record`] — outcome metrics and `trajectories.csv` from the simulator's ground truth.
+//! * [`report`] — `report.json`.
+//! * [`plot`] — `map.png`.
+//! * [`run`] — [`run::Simulation`] (step it yourself, as tests do) and [`run::run_scenario`].
+pub mod app;
+pub mod config;
+pub mod plot;
+pub mod record;
+pub mod report;
+pub mod run;

@@ -1,0 +1,134 @@
+//! `ehc`: the command line.
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use ehc::config::{default_config_path, default_scenario_path, load};
+use ehc::run::{RunOptions, peak_rss_bytes, run_scenario};
+
+/// Autonomy and simulation for drones that keep wild elephants out of farms.
+#[derive(Parser)]
+#[command(name = "ehc", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a simulated scenario headless and write report.json, trajectories.csv and map.png.
+    Sim {
+        /// Scenario file, overlaid on the base configuration [default: configs/scenarios/default.toml]
+        #[arg(long, value_name = "FILE")]
+        scenario: Option<PathBuf>,
+        /// Base configuration with every parameter [default: configs/default.toml]
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Seed of every random stream (overrides the scenario's `core.seed`)
+        #[arg(long, value_name = "N")]
+        seed: Option<u64>,
+        /// Output directory (created if missing)
+        #[arg(long, value_name = "DIR", default_value = "out")]
+        out: PathBuf,
+        /// Simulated duration limit in seconds (overrides the scenario's `scenario.duration_s`)
+        #[arg(long, value_name = "S")]
+        duration: Option<f64>,
+        /// Benchmark: run without writing files, print the real-time factor and peak memory
+        #[arg(long)]
+        bench: bool,
+        /// With --bench: how many runs to time
+        #[arg(long, value_name = "N", default_value_t = 3)]
+        repeat: u32,
+    },
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Sim { scenario, config, seed, out, duration, bench, repeat } => {
+            let base = config.unwrap_or_else(default_config_path);
+            let scenario = scenario.unwrap_or_else(default_scenario_path);
+            let mut cfg = load(&base, Some(&scenario))?;
+            if let Some(seed) = seed {
+                cfg.core.seed = seed;
+            }
+            if let Some(d) = duration {
+                anyhow::ensure!(
+                    d.is_finite() && d > 0.0,
+                    "--duration must be a positive number of seconds, got {d}"
+                );
+            }
+            if bench {
+                return bench_sim(&cfg, duration, repeat);
+            }
+            let options = RunOptions {
+                out_dir: Some(out.clone()),
+                duration_s: duration,
+                progress: std::io::stderr().is_terminal(),
+                echo_events: true,
+            };
+            let output = run_scenario(&cfg, &options)?;
+            let r = &output.report;
+            println!(
+                "{}: seed {}, {:.0} s simulated in {:.2} s ({:.0}x real time), ended by {}",
+                r.scenario, r.seed, r.sim_seconds, r.wall_seconds, r.real_time_factor, r.ended_because
+            );
+            if let Some(d) = r.outcome.min_drone_elephant_distance_m {
+                println!(
+                    "min drone-elephant distance {d:.1} m, elephant-seconds inside {:.0}",
+                    r.outcome.elephant_seconds_inside
+                );
+            }
+            println!(
+                "battery used {:.1}%, distance flown {:.0} m",
+                100.0 * r.outcome.battery_used,
+                r.outcome.distance_flown_m
+            );
+            for f in &output.files {
+                println!("wrote {}", f.display());
+            }
+            Ok(())
+        }
+    }
+}
+
+fn bench_sim(cfg: &ehc::config::EhcConfig, duration: Option<f64>, repeat: u32) -> Result<()> {
+    let options = RunOptions { out_dir: None, duration_s: duration, progress: false, echo_events: false };
+    let mut factors = Vec::new();
+    for i in 0..repeat.max(1) {
+        let output = run_scenario(cfg, &options).context("benchmark run")?;
+        let r = output.report;
+        println!(
+            "run {}: {} steps, {:.0} s simulated in {:.3} s wall: {:.0}x real time, {:.2} us/step",
+            i + 1,
+            r.steps,
+            r.sim_seconds,
+            r.wall_seconds,
+            r.real_time_factor,
+            r.wall_seconds * 1e6 / r.steps.max(1) as f64
+        );
+        factors.push(r.real_time_factor);
+    }
+    factors.sort_by(f64::total_cmp);
+    println!(
+        "scenario {}: median real-time factor {:.0}x (camera off)",
+        cfg.scenario.name,
+        factors[factors.len() / 2]
+    );
+    match peak_rss_bytes() {
+        Some(b) => println!("peak memory (VmHWM) {:.1} MB", b as f64 / 1e6),
+        None => println!("peak memory: unknown on this platform"),
+    }
+    Ok(())
+}

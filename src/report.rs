@@ -1,0 +1,45 @@
+//! `report.json`: what a run was and how it went.
+use serde::Serialize;
+
+use crate::record::{EventRecord, Outcome};
+
+/// One family's flight responses.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FamilyReport {
+    /// Family index.
+    pub family: usize,
+    /// Members.
+    pub size: usize,
+    /// Flights completed or under way.
+    pub flights: u32,
+    /// Start of the last flight, simulated seconds.
+    pub last_flight_s: Option<f64>,
+}
+
+/// The run report. Every field but `wall_seconds` and `real_time_factor` is a simulated quantity,
+/// identical between runs with the same scenario and seed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Scenario description.
+    pub description: String,
+    /// Seed.
+    pub seed: u64,
+    /// Control steps run.
+    pub steps: u64,
+    /// Simulated seconds.
+    pub sim_seconds: f64,
+    /// Wall-clock seconds (not reproducible).
+    pub wall_seconds: f64,
+    /// Simulated seconds per wall-clock second (not reproducible).
+    pub real_time_factor: f64,
+    /// Why the run ended: `duration` or `mission_complete`.
+    pub ended_because: String,
+    /// Outcome metrics.
+    pub outcome: Outcome,
+    /// Families and their flights.
+    pub families: Vec<FamilyReport>,
+    /// Mission events in order.
+    pub mission_events: Vec<EventRecord>,
+}

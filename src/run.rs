@@ -1,0 +1,211 @@
+//! Running a simulated scenario to its end and writing what it produced.
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use bevy::prelude::*;
+use ehc_mission::ScriptedMission;
+use ehc_sim::{Families, GroundTruth, SimDrone};
+
+use crate::app::sim_app;
+use crate::config::EhcConfig;
+use crate::plot::draw_map;
+use crate::record::{RunRecorder, TrajectoryWriter};
+use crate::report::{FamilyReport, RunReport};
+
+/// A simulated run in progress: the app plus what is needed to stop it.
+pub struct Simulation {
+    /// The Bevy app (one `update()` = one control step).
+    pub app: App,
+    config: EhcConfig,
+    started: Instant,
+}
+
+impl Simulation {
+    /// A fresh simulation of `config` (runs Startup).
+    pub fn new(config: &EhcConfig) -> Self {
+        let mut app = sim_app(config);
+        // The first update only starts the clock and runs Startup: no fixed step yet.
+        app.update();
+        Self { app, config: config.clone(), started: Instant::now() }
+    }
+
+    /// Advance one control step.
+    pub fn step(&mut self) {
+        self.app.update();
+    }
+
+    /// Advance `seconds` of simulated time.
+    pub fn run_for(&mut self, seconds: f64) {
+        let steps = (seconds * self.config.core.step_hz).round() as u64;
+        for _ in 0..steps {
+            self.step();
+        }
+    }
+
+    /// The world's truth at the end of the latest step.
+    pub fn truth(&self) -> &GroundTruth {
+        self.app.world().resource::<GroundTruth>()
+    }
+
+    /// Simulated seconds so far.
+    pub fn time_s(&self) -> f64 {
+        self.truth().time_s
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EhcConfig {
+        &self.config
+    }
+
+    /// Whether the scripted mission is done and the drone disarmed on the ground.
+    pub fn mission_done(&self) -> bool {
+        let world = self.app.world();
+        let complete = world.get_resource::<ScriptedMission>().is_some_and(|m| m.complete);
+        let truth = self.truth();
+        complete && truth.drone.landed && !truth.drone.armed
+    }
+
+    /// The report of the run so far.
+    pub fn report(&self, ended_because: &str) -> RunReport {
+        let world = self.app.world();
+        let recorder = world.resource::<RunRecorder>();
+        let truth = self.truth();
+        let wall = self.started.elapsed().as_secs_f64();
+        let families = world
+            .resource::<Families>()
+            .0
+            .iter()
+            .enumerate()
+            .map(|(i, f)| FamilyReport {
+                family: i,
+                size: truth.elephants.iter().filter(|e| e.family == i).count(),
+                flights: f.reaction.flights,
+                last_flight_s: f.last_flight_s,
+            })
+            .collect();
+        RunReport {
+            scenario: self.config.scenario.name.clone(),
+            description: self.config.scenario.description.clone(),
+            seed: self.config.core.seed,
+            steps: truth.steps,
+            sim_seconds: truth.time_s,
+            wall_seconds: wall,
+            real_time_factor: if wall > 0.0 { truth.time_s / wall } else { f64::INFINITY },
+            ended_because: ended_because.into(),
+            outcome: recorder.outcome.clone(),
+            families,
+            mission_events: recorder.events.clone(),
+        }
+    }
+}
+
+/// How to run.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Write `report.json`, `trajectories.csv` and `map.png` here.
+    pub out_dir: Option<PathBuf>,
+    /// Override the scenario's duration, seconds.
+    pub duration_s: Option<f64>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+    /// Print mission events to stderr as they happen.
+    pub echo_events: bool,
+}
+
+/// What a run produced.
+pub struct RunOutput {
+    /// The report (also written to `report.json`).
+    pub report: RunReport,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+}
+
+fn prepare_out_dir(dir: &Path) -> Result<File> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create output directory {}", dir.display()))?;
+    let path = dir.join("trajectories.csv");
+    File::create(&path)
+        .with_context(|| format!("cannot write to output directory {} ({})", dir.display(), path.display()))
+}
+
+/// Run `config` to its end (duration, or mission complete) and write the outputs.
+pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutput> {
+    // Fail on an unwritable directory before simulating anything.
+    let trajectory_file = options.out_dir.as_deref().map(prepare_out_dir).transpose()?;
+    let mut sim = Simulation::new(config);
+    let every_steps = (config.core.step_hz / config.output.trajectory_rate_hz).round().max(1.0) as u64;
+    {
+        let mut recorder = sim.app.world_mut().resource_mut::<RunRecorder>();
+        recorder.echo_events = options.echo_events;
+        if let Some(file) = trajectory_file {
+            recorder.trajectory =
+                Some(TrajectoryWriter::new(file, every_steps).context("writing trajectories.csv")?);
+        }
+    }
+    let duration_s = options.duration_s.unwrap_or(config.scenario.duration_s);
+    let total_steps = (duration_s * config.core.step_hz).round() as u64;
+    let bar = options.progress.then(|| {
+        let bar = indicatif::ProgressBar::new(total_steps);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:40} {percent:>3}% sim {msg} [{elapsed_precise}]")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar
+    });
+    let mut ended_because = "duration";
+    for i in 0..total_steps {
+        sim.step();
+        if config.scenario.stop_when_landed && sim.mission_done() {
+            ended_because = "mission_complete";
+            break;
+        }
+        if let Some(bar) = &bar {
+            if i % 300 == 0 {
+                bar.set_position(i);
+                bar.set_message(format!("{:.0} s", sim.time_s()));
+            }
+        }
+    }
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    let report = sim.report(ended_because);
+    let mut files = Vec::new();
+    if let Some(dir) = &options.out_dir {
+        let mut recorder = sim.app.world_mut().resource_mut::<RunRecorder>();
+        if let Some(err) = recorder.write_error.take() {
+            anyhow::bail!("writing {}: {err}", dir.join("trajectories.csv").display());
+        }
+        if let Some(w) = recorder.trajectory.as_mut() {
+            w.flush().with_context(|| format!("writing {}", dir.join("trajectories.csv").display()))?;
+        }
+        files.push(dir.join("trajectories.csv"));
+        let report_path = dir.join("report.json");
+        let json = serde_json::to_string_pretty(&report).context("serialising the report")?;
+        std::fs::write(&report_path, json + "\n")
+            .with_context(|| format!("writing {}", report_path.display()))?;
+        files.push(report_path);
+        let map_path = dir.join("map.png");
+        let history = &sim.app.world().resource::<RunRecorder>().history;
+        let title = format!("ehc sim: {} (seed {})", config.scenario.name, config.core.seed);
+        draw_map(&map_path, &config.world, history, &title, config.output.map_size_px)?;
+        files.push(map_path);
+    }
+    Ok(RunOutput { report, files })
+}
+
+/// Peak resident memory of this process, bytes (Linux `VmHWM`), if known.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Whether the simulated drone still exists (a sanity hook for tests).
+pub fn has_drone(sim: &mut Simulation) -> bool {
+    let world = sim.app.world_mut();
+    world.query::<&SimDrone>().iter(world).count() == 1
+}
