@@ -23,15 +23,33 @@ impl EhcAutonomyPlugins<'_> {
     }
 }
 
-/// A headless app running `cfg` against the simulated world, recording the run.
+/// A headless app running `cfg`'s autonomy against the simulated world, recording the run.
 pub fn sim_app(cfg: &EhcConfig) -> App {
+    let mut app = headless_base(cfg);
+    EhcAutonomyPlugins(cfg).add_to(&mut app);
+    add_sim_backend(&mut app, cfg);
+    app
+}
+
+/// The simulated world and the flight envelope with no mission: whoever uses it writes
+/// `VelocityCommand`s (tests, or another project's controller).
+pub fn sim_world_app(cfg: &EhcConfig) -> App {
+    let mut app = headless_base(cfg);
+    app.add_plugins(FlightEnvelopePlugin(cfg.flight.clone()));
+    add_sim_backend(&mut app, cfg);
+    app
+}
+
+fn headless_base(cfg: &EhcConfig) -> App {
     let mut app = App::new();
     app.add_plugins((MinimalPlugins, StatesPlugin, TransformPlugin))
         .add_plugins(EhcCorePlugin { config: cfg.core.clone() });
-    EhcAutonomyPlugins(cfg).add_to(&mut app);
+    app
+}
+
+fn add_sim_backend(app: &mut App, cfg: &EhcConfig) {
     app.add_plugins(SimPlugin { sim: cfg.sim.clone(), world: cfg.world.clone() })
         .add_plugins(RunRecorderPlugin);
     app.finish();
     app.cleanup();
-    app
 }

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use bevy::prelude::*;
 use ehc_mission::ScriptedMission;
-use ehc_sim::{Families, GroundTruth, SimDrone};
+use ehc_sim::{Families, GroundTruth};
 
 use crate::app::sim_app;
 use crate::config::EhcConfig;
@@ -23,9 +23,15 @@ pub struct Simulation {
 }
 
 impl Simulation {
-    /// A fresh simulation of `config` (runs Startup).
+    /// A fresh simulation of `config` (runs Startup). Ground truth is empty until the first
+    /// [`step`](Self::step).
     pub fn new(config: &EhcConfig) -> Self {
-        let mut app = sim_app(config);
+        Self::from_app(sim_app(config), config)
+    }
+
+    /// A simulation of an app built by the caller (e.g. [`crate::app::sim_world_app`] plus a
+    /// controller of its own).
+    pub fn from_app(mut app: App, config: &EhcConfig) -> Self {
         // The first update only starts the clock and runs Startup: no fixed step yet.
         app.update();
         Self { app, config: config.clone(), started: Instant::now() }
@@ -202,10 +208,4 @@ pub fn peak_rss_bytes() -> Option<u64> {
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
-}
-
-/// Whether the simulated drone still exists (a sanity hook for tests).
-pub fn has_drone(sim: &mut Simulation) -> bool {
-    let world = sim.app.world_mut();
-    world.query::<&SimDrone>().iter(world).count() == 1
 }

@@ -2,7 +2,8 @@
 //!
 //! A run's configuration is `configs/default.toml` (every parameter, with its unit and source)
 //! overlaid by a scenario file that names only what it changes. Tables merge key by key; any other
-//! value (arrays included) in the overlay replaces the base value.
+//! value (arrays included) in the overlay replaces the base value. A table whose variant key
+//! ([`VARIANT_KEYS`], e.g. `shape`) the overlay changes is replaced whole.
 //!
 //! Each section is a `serde` struct with `deny_unknown_fields`; [`load_layered`] reports
 //! * unknown keys and wrong types with the dotted key path and the file at fault, and
@@ -128,16 +129,27 @@ pub fn read_table(path: &Path) -> Result<toml::Table, ConfigError> {
         .map_err(|e| ConfigError::Syntax { path: path.to_path_buf(), message: e.to_string() })
 }
 
-/// Merge `overlay` into `base`: tables recursively, everything else replaced.
+/// Keys that name the variant of a tagged table (e.g. `shape = "circle"`): when an overlay
+/// changes one, its table replaces the base's whole, since the other keys belong to the old variant.
+pub const VARIANT_KEYS: [&str; 2] = ["shape", "kind"];
+
+/// Merge `overlay` into `base`: tables recursively (unless the overlay changes a variant key),
+/// everything else replaced.
 pub fn merge_tables(base: &mut toml::Table, overlay: toml::Table) {
     for (key, value) in overlay {
         match (base.get_mut(&key), value) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) if !changes_variant(b, &o) => {
+                merge_tables(b, o)
+            }
             (_, v) => {
                 base.insert(key, v);
             }
         }
     }
+}
+
+fn changes_variant(base: &toml::Table, overlay: &toml::Table) -> bool {
+    VARIANT_KEYS.iter().any(|k| overlay.get(*k).is_some_and(|v| base.get(*k) != Some(v)))
 }
 
 /// Deserialize `table` into `T`, naming `path` and the key path on failure.
@@ -228,6 +240,19 @@ mod tests {
         let cfg: Root = load_layered(&base, Some(&over)).unwrap();
         assert_eq!(cfg.drone.mass_kg, 3.5);
         assert_eq!(cfg.drone.name, "a");
+    }
+
+    #[test]
+    fn changing_a_variant_replaces_the_table() {
+        let mut base: toml::Table = "[a]\nshape = 'circle'\nradius_m = 5.0\n".parse().unwrap();
+        let over: toml::Table = "[a]\nshape = 'polygon'\nvertices_m = [[0.0, 0.0]]\n".parse().unwrap();
+        merge_tables(&mut base, over);
+        let a = base["a"].as_table().unwrap();
+        assert!(a.get("radius_m").is_none());
+        assert_eq!(a["shape"].as_str(), Some("polygon"));
+        let mut base: toml::Table = "[a]\nshape = 'circle'\nradius_m = 5.0\n".parse().unwrap();
+        merge_tables(&mut base, "[a]\nshape = 'circle'\nradius_m = 7.0\n".parse().unwrap());
+        assert_eq!(base["a"]["radius_m"].as_float(), Some(7.0));
     }
 
     #[test]

@@ -67,6 +67,8 @@ pub struct Surroundings<'a> {
     pub family_centroid: Vec2,
     /// The matriarch's velocity, m/s (followers align with it).
     pub matriarch_velocity: Vec2,
+    /// The matriarch's heading, radians (followers steer toward it).
+    pub matriarch_heading_rad: f32,
     /// Positions of every other elephant, ENU metres.
     pub others: &'a [Vec2],
     /// The drone's position, ENU metres, if there is one.
@@ -76,17 +78,19 @@ pub struct Surroundings<'a> {
 /// Rate at which a raiding matriarch turns toward the crops, 1/s.
 const RAID_STEER_GAIN: f32 = 0.2;
 
+/// Rate at which a follower turns toward the matriarch's heading, 1/s.
+const FOLLOW_STEER_GAIN: f32 = 0.5;
+
 /// The matriarch's new heading after `dt_s`, given a standard-normal draw `noise`.
 pub fn steer_heading(config: &ElephantConfig, s: &Surroundings, noise: f32, dt_s: f32) -> f32 {
     let mut heading = s.heading_rad + config.heading_noise_rad_sqrt_s * dt_s.sqrt() * noise;
     let goal = match s.mode {
-        FamilyMode::Raid { target } => Some(target - s.position),
-        FamilyMode::Flee { from } => Some(s.position - from),
+        FamilyMode::Flee { from } => Some(((s.position - from).to_angle(), 4.0)),
+        _ if !s.is_matriarch => Some((s.matriarch_heading_rad, FOLLOW_STEER_GAIN)),
+        FamilyMode::Raid { target } => Some(((target - s.position).to_angle(), RAID_STEER_GAIN)),
         _ => None,
     };
-    if let Some(dir) = goal.filter(|d| d.length_squared() > 1e-6) {
-        let wanted = dir.y.atan2(dir.x);
-        let gain = if matches!(s.mode, FamilyMode::Flee { .. }) { 4.0 } else { RAID_STEER_GAIN };
+    if let Some((wanted, gain)) = goal {
         heading += wrap_angle(wanted - heading) * (gain * dt_s).min(1.0);
     }
     wrap_angle(heading)
@@ -112,10 +116,11 @@ pub fn desired_velocity(config: &ElephantConfig, s: &Surroundings) -> Vec2 {
         // Everyone runs directly away from the drone, keeping the family together.
         v = (s.position - from).normalize_or_zero() * config.flee_speed_m_s;
     }
-    // Cohesion: pulled back toward the family beyond the cohesion radius.
+    // Cohesion: pulled back toward the family beyond the cohesion radius (the matriarch too:
+    // a leader waits for her family).
     let to_centroid = s.family_centroid - s.position;
     let excess = to_centroid.length() - config.cohesion_radius_m;
-    if !s.is_matriarch && excess > 0.0 {
+    if excess > 0.0 {
         v += to_centroid.normalize_or_zero() * excess * config.cohesion_gain;
     }
     // Separation from every other elephant.
@@ -182,6 +187,7 @@ mod tests {
             mode,
             family_centroid: Vec2::new(100.0, 0.0),
             matriarch_velocity: Vec2::ZERO,
+            matriarch_heading_rad: 0.0,
             others: &[],
             drone: None,
         }

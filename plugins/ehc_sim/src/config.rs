@@ -7,8 +7,6 @@ use serde::Deserialize;
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimConfig {
-    /// `[sim.ground]`.
-    pub ground: GroundConfig,
     /// `[sim.drone]`.
     pub drone: DroneConfig,
     /// `[sim.battery]`.
@@ -22,14 +20,6 @@ pub struct SimConfig {
     /// `[[sim.herds]]`: the families present at the start.
     #[serde(default)]
     pub herds: Vec<HerdSpawn>,
-}
-
-/// `[sim.ground]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GroundConfig {
-    /// Half the side of the square, flat ground collider, metres.
-    pub half_extent_m: f32,
 }
 
 /// `[sim.drone]`: the hexacopter's body and its velocity-setpoint inner loop.
@@ -194,7 +184,6 @@ pub struct HerdSpawn {
 
 impl Validate for SimConfig {
     fn validate(&self, v: &mut Validator) {
-        v.section("ground", &self.ground);
         v.section("drone", &self.drone);
         v.section("battery", &self.battery);
         v.section("wind", &self.wind);
@@ -203,12 +192,6 @@ impl Validate for SimConfig {
         for (i, herd) in self.herds.iter().enumerate() {
             v.section(&format!("herds[{i}]"), herd);
         }
-    }
-}
-
-impl Validate for GroundConfig {
-    fn validate(&self, v: &mut Validator) {
-        v.range("half_extent_m", self.half_extent_m.into(), 100.0, 100_000.0);
     }
 }
 

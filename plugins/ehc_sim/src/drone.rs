@@ -10,7 +10,7 @@ use ehc_core::world::WorldConfig;
 use crate::battery::Battery;
 use crate::inner_loop::{GRAVITY_M_S2, InnerLoop, enu_yaw};
 use crate::wind::Wind;
-use crate::world::SimConfigRes;
+use crate::world::{SimConfigRes, groups};
 
 /// The simulated drone's flight-controller state.
 #[derive(Component, Debug, Clone)]
@@ -70,6 +70,7 @@ pub fn spawn_drone(mut commands: Commands, sim: Res<SimConfigRes>, world: Res<Wo
         },
         RigidBody::Dynamic,
         Collider::cuboid(hx, hy, hz),
+        CollisionGroups::new(groups::DRONE, Group::ALL),
         ColliderMassProperties::MassProperties(MassProperties {
             local_center_of_mass: Vec3::ZERO,
             mass: c.mass_kg,

@@ -12,7 +12,7 @@ use crate::behaviour::{FamilyMode, Surroundings, desired_velocity, steer_heading
 use crate::config::{HerdDrive, SimConfig};
 use crate::drone::SimDrone;
 use crate::reaction::{FamilyReaction, response_strength};
-use crate::world::SimConfigRes;
+use crate::world::{SimConfigRes, groups};
 
 /// One elephant.
 #[derive(Component, Debug, Clone)]
@@ -95,13 +95,17 @@ pub fn spawn_elephants(
                 },
                 RigidBody::Dynamic,
                 Collider::cuboid(hx, hy, hz),
+                CollisionGroups::new(groups::ELEPHANTS, groups::ELEPHANTS | groups::DRONE),
                 ColliderMassProperties::Mass(e.mass_kg),
                 Friction { coefficient: 0.0, combine_rule: CoefficientCombineRule::Min },
-                LockedAxes::ROTATION_LOCKED_X | LockedAxes::ROTATION_LOCKED_Y,
+                // Flat ground: the body stays on it (z locked) and upright (x, y rotation locked).
+                LockedAxes::TRANSLATION_LOCKED_Z
+                    | LockedAxes::ROTATION_LOCKED_X
+                    | LockedAxes::ROTATION_LOCKED_Y,
                 Velocity::zero(),
                 ExternalForce::default(),
                 Sleeping::disabled(),
-                Transform::from_xyz(pos.x, pos.y, hz + 0.01).with_rotation(Quat::from_rotation_z(heading)),
+                Transform::from_xyz(pos.x, pos.y, hz).with_rotation(Quat::from_rotation_z(heading)),
             ));
             next_id += 1;
         }
@@ -113,6 +117,7 @@ struct Snapshot {
     entity: Entity,
     position: Vec2,
     velocity: Vec2,
+    heading_rad: f32,
 }
 
 /// `Act` (world dynamics): alarm families, choose modes, walk every elephant.
@@ -138,7 +143,12 @@ pub fn move_elephants(
                 e.id,
                 e.family,
                 e.is_matriarch,
-                Snapshot { entity, position: t.translation.truncate(), velocity: v.linear.truncate() },
+                Snapshot {
+                    entity,
+                    position: t.translation.truncate(),
+                    velocity: v.linear.truncate(),
+                    heading_rad: e.heading_rad,
+                },
             )
         })
         .collect();
@@ -147,11 +157,13 @@ pub fn move_elephants(
     // Family state: centroid, matriarch velocity, alarm, mode.
     let mut centroids = vec![(Vec2::ZERO, 0u32); families.0.len()];
     let mut matriarch_velocity = vec![Vec2::ZERO; families.0.len()];
+    let mut matriarch_heading = vec![0.0f32; families.0.len()];
     for (_, fam, is_m, s) in &order {
         centroids[*fam].0 += s.position;
         centroids[*fam].1 += 1;
         if *is_m {
             matriarch_velocity[*fam] = s.velocity;
+            matriarch_heading[*fam] = s.heading_rad;
         }
     }
     let centroids: Vec<Vec2> =
@@ -175,6 +187,7 @@ pub fn move_elephants(
             mode: families.0[*fam].mode,
             family_centroid: centroids[*fam],
             matriarch_velocity: matriarch_velocity[*fam],
+            matriarch_heading_rad: matriarch_heading[*fam],
             others: &others,
             drone: drone.map(|(_, p)| p),
         };

@@ -12,8 +12,8 @@
 //! 4. Attitude follows the wanted attitude as a first-order system (`τ_att`): the loop outputs the
 //!    angular velocity that closes the rotation error in `τ_att`. PX4's rate loop runs near 1 kHz,
 //!    far faster than this 30 Hz simulation, so its dynamics are folded into that lag.
-//! 5. Thrust is the wanted force projected on the *actual* body z axis, so a tilting drone
-//!    accelerates only as fast as its attitude allows.
+//! 5. Thrust gives the wanted *vertical* force at the *actual* tilt (altitude has priority), so a
+//!    tilting drone accelerates horizontally only as fast as its attitude allows.
 //!
 //! With τ_v = 0.8 s and τ_att = 0.15 s the closed velocity loop is overdamped (ζ ≈ 1.15), so a
 //! velocity step settles (within 5%) in about 3τ_v ≈ 2.5 s plus the attitude lag; the
@@ -22,6 +22,9 @@ use bevy::math::{Mat3, Quat, Vec3};
 use ehc_core::messages::VelocityCommand;
 
 use crate::config::DroneConfig;
+
+/// The velocity integrator only runs when the error is below this, m/s.
+const INTEGRATE_BELOW_M_S: f32 = 1.0;
 
 /// Standard gravity, m/s².
 pub const GRAVITY_M_S2: f32 = 9.80665;
@@ -94,7 +97,11 @@ impl InnerLoop {
         let tilt_max = c.max_tilt_deg.to_radians();
         let a_horizontal_max = GRAVITY_M_S2 * tilt_max.tan();
         let integral_limit = a_horizontal_max / c.velocity_integral_gain.max(1e-3) * 0.5;
-        self.integral = (self.integral + error * dt_s).clamp_length_max(integral_limit);
+        // Conditional integration (anti-windup): only near the setpoint, so a velocity step does
+        // not wind the integrator up and overshoot; far from it the P term dominates anyway.
+        if error.length() < INTEGRATE_BELOW_M_S {
+            self.integral = (self.integral + error * dt_s).clamp_length_max(integral_limit);
+        }
         let drag = velocity * velocity.length() * self.drag_coefficient() / c.mass_kg;
         let mut accel = error / c.velocity_time_constant_s + self.integral * c.velocity_integral_gain + drag;
         let horizontal = Vec3::new(accel.x, accel.y, 0.0).clamp_length_max(a_horizontal_max);
@@ -128,7 +135,9 @@ impl InnerLoop {
             angle -= 2.0 * std::f32::consts::PI;
         }
         let angular_velocity = axis * angle / c.attitude_time_constant_s;
-        let thrust_n = force.dot(attitude * Vec3::Z).clamp(0.0, self.max_thrust_n());
+        // Altitude first: the thrust that gives the wanted vertical force at the *actual* tilt.
+        let body_z_now = attitude * Vec3::Z;
+        let thrust_n = (force.z / body_z_now.z.max(0.5)).clamp(0.0, self.max_thrust_n());
         Actuation { thrust_n, angular_velocity, desired_attitude: desired }
     }
 }

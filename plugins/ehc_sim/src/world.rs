@@ -17,18 +17,27 @@ pub struct HomePad;
 #[derive(Component, Debug)]
 pub struct Ground;
 
-/// Thickness of the ground slab, metres (its top is at z = 0).
-const GROUND_THICKNESS_M: f32 = 2.0;
+/// Collision groups: the ground touches only the drone; elephants walk on the ground plane
+/// (their z is locked, so ground contacts would only cost time) and touch each other and the drone.
+pub mod groups {
+    use bevy_rapier3d::prelude::Group;
+    /// The ground.
+    pub const GROUND: Group = Group::GROUP_1;
+    /// Elephants.
+    pub const ELEPHANTS: Group = Group::GROUP_2;
+    /// The drone.
+    pub const DRONE: Group = Group::GROUP_3;
+}
 
-/// Startup: spawn the ground collider, the base and the pad.
-pub fn spawn_static_world(mut commands: Commands, sim: Res<SimConfigRes>, world: Res<WorldConfig>) {
-    let half = sim.0.ground.half_extent_m;
+/// Startup: spawn the ground (a half-space at z = 0), the base and the pad.
+pub fn spawn_static_world(mut commands: Commands, world: Res<WorldConfig>) {
     commands.spawn((
         Ground,
         RigidBody::Fixed,
-        Collider::cuboid(half, half, 0.5 * GROUND_THICKNESS_M),
+        Collider::halfspace(Vec3::Z).expect("+z is a unit normal"),
+        CollisionGroups::new(groups::GROUND, groups::DRONE),
         Friction::coefficient(0.8),
-        Transform::from_xyz(0.0, 0.0, -0.5 * GROUND_THICKNESS_M),
+        Transform::IDENTITY,
     ));
     commands.spawn((GroundBase, Transform::IDENTITY));
     let [hx, hy] = world.home_m;

@@ -1,0 +1,101 @@
+//! The `ehc` command line: a normal run, and clear errors (never a panic) for bad input.
+mod common;
+
+use std::process::{Command, Output};
+
+fn ehc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ehc"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run ehc")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn assert_clean_failure(o: &Output, must_mention: &[&str]) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(1), "exit code; stderr: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+    assert!(err.starts_with("error: "), "{err}");
+    for m in must_mention {
+        assert!(err.contains(m), "error should mention {m:?}: {err}");
+    }
+}
+
+#[test]
+fn sim_writes_report_trajectories_and_map() {
+    let dir = common::temp_dir("cli-run");
+    let out = dir.join("out");
+    let o = ehc(&["sim", "--seed", "3", "--duration", "60", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["scenario"], "default");
+    assert_eq!(report["seed"], 3);
+    assert!((report["sim_seconds"].as_f64().unwrap() - 60.0).abs() < 0.05);
+    assert!(report["real_time_factor"].as_f64().unwrap() > 1.0);
+    let csv = std::fs::read_to_string(out.join("trajectories.csv")).unwrap();
+    assert!(csv.starts_with(ehc::record::TRAJECTORY_HEADER));
+    // 60 s at 10 rows/s, for the drone and six elephants.
+    assert_eq!(csv.lines().count(), 1 + 600 * 7);
+    let png = std::fs::read(out.join("map.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    // The mission's events are printed as they happen.
+    assert!(stderr(&o).contains("waypoint_reached"), "{}", stderr(&o));
+}
+
+#[test]
+fn help_explains_every_flag() {
+    let o = ehc(&["sim", "--help"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    for flag in ["--scenario", "--config", "--seed", "--out", "--duration", "--bench"] {
+        assert!(text.contains(flag), "--help lacks {flag}: {text}");
+    }
+}
+
+#[test]
+fn missing_scenario_is_a_clear_error() {
+    let o = ehc(&["sim", "--scenario", "configs/scenarios/no-such-file.toml"]);
+    assert_clean_failure(&o, &["no-such-file.toml"]);
+}
+
+#[test]
+fn malformed_scenarios_name_the_key_and_the_file() {
+    let dir = common::temp_dir("cli-bad");
+    let cases = [
+        ("unknown.toml", "[sim.drone]\nmass_kgs = 3.0\n", "mass_kgs"),
+        ("wrong_type.toml", "[sim.drone]\nmass_kg = 'heavy'\n", "sim.drone.mass_kg"),
+        ("range.toml", "[sim.battery]\ncapacity_mah = -5.0\n", "sim.battery.capacity_mah"),
+        (
+            "herd.toml",
+            "[[sim.herds]]\nsize = 40\ncenter_m = [0.0, 0.0]\nheading_deg = 0.0\ndrive = 'raid'\nspread_m = 1.0\n",
+            "sim.herds[0].size",
+        ),
+        ("syntax.toml", "[sim.drone\n", "TOML"),
+    ];
+    for (file, text, key) in cases {
+        let path = dir.join(file);
+        std::fs::write(&path, text).unwrap();
+        let o = ehc(&["sim", "--scenario", path.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()]);
+        assert_clean_failure(&o, &[file, key]);
+    }
+}
+
+#[test]
+fn unwritable_output_directory_is_a_clear_error() {
+    let dir = common::temp_dir("cli-unwritable");
+    let blocker = dir.join("a-file");
+    std::fs::write(&blocker, "not a directory").unwrap();
+    let target = blocker.join("out");
+    let o = ehc(&["sim", "--duration", "5", "--out", target.to_str().unwrap()]);
+    assert_clean_failure(&o, &["output directory", "a-file"]);
+}
+
+#[test]
+fn bad_duration_is_rejected() {
+    let o = ehc(&["sim", "--duration=-3"]);
+    assert_clean_failure(&o, &["--duration"]);
+}

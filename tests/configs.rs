@@ -1,0 +1,27 @@
+//! Every shipped configuration loads and validates; the default has every section.
+use ehc::config::{default_config_path, load, project_root};
+
+#[test]
+fn every_shipped_scenario_loads() {
+    let dir = project_root().join("configs/scenarios");
+    let mut count = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let cfg = load(&default_config_path(), Some(&path)).unwrap_or_else(|e| panic!("{e}"));
+            assert!(!cfg.sim.herds.is_empty(), "{} has no elephants", path.display());
+            assert!(!cfg.mission.waypoints.is_empty(), "{} has no mission", path.display());
+            count += 1;
+        }
+    }
+    assert!(count >= 2);
+}
+
+#[test]
+fn the_base_configuration_alone_is_valid() {
+    let cfg = load(&default_config_path(), None).unwrap();
+    assert_eq!(cfg.core.step_hz, 30.0);
+    assert_eq!(cfg.sim.drone.mass_kg, 2.02);
+    assert_eq!(cfg.sim.battery.capacity_mah, 12000.0);
+    assert!(cfg.sim.herds.is_empty());
+}
