@@ -4,8 +4,10 @@ use bevy::state::app::StatesPlugin;
 use bevy::transform::TransformPlugin;
 use ehc_core::EhcCorePlugin;
 use ehc_flight::FlightEnvelopePlugin;
-use ehc_mission::ScriptedMissionPlugin;
-use ehc_sim::SimPlugin;
+use ehc_gps::GpsPlugin;
+use ehc_mission::{GroundBasePlugin, ScriptedMissionPlugin};
+use ehc_sim::{SimPlugin, SimTagsPlugin};
+use ehc_tag_radio::{TagKey, TagRadioPlugin};
 
 use crate::config::EhcConfig;
 use crate::record::RunRecorderPlugin;
@@ -18,7 +20,10 @@ impl EhcAutonomyPlugins<'_> {
     /// Add the autonomy plugins to `app`.
     pub fn add_to(&self, app: &mut App) {
         let cfg = self.0;
-        app.add_plugins(FlightEnvelopePlugin(cfg.flight.clone()))
+        app.add_plugins(TagRadioPlugin::new(cfg.tag_radio.clone()))
+            .add_plugins(GpsPlugin::new(cfg.gps.clone()))
+            .add_plugins(GroundBasePlugin(cfg.ground_base.clone()))
+            .add_plugins(FlightEnvelopePlugin(cfg.flight.clone()))
             .add_plugins(ScriptedMissionPlugin(cfg.mission.clone()));
     }
 }
@@ -48,7 +53,22 @@ fn headless_base(cfg: &EhcConfig) -> App {
 }
 
 fn add_sim_backend(app: &mut App, cfg: &EhcConfig) {
+    // The collars are provisioned with the keys the ground base knows (`Validate` has checked
+    // that they parse).
+    let keys = cfg
+        .tag_radio
+        .keys
+        .iter()
+        .filter_map(|k| TagKey::from_hex(&k.key_hex).ok().map(|key| (k.tag_id, key)))
+        .collect();
     app.add_plugins(SimPlugin { sim: cfg.sim.clone(), world: cfg.world.clone() })
+        .add_plugins(SimTagsPlugin {
+            tags: cfg.sim.tags.clone(),
+            radio: cfg.sim.radio.clone(),
+            api_mode: cfg.tag_radio.api_mode,
+            keys,
+            start_unix_s: cfg.sim.start_unix_s,
+        })
         .add_plugins(RunRecorderPlugin);
     app.finish();
     app.cleanup();

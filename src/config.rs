@@ -5,8 +5,10 @@ use std::path::{Path, PathBuf};
 use ehc_core::config::{ConfigError, Validate, Validator, load_layered};
 use ehc_core::{CoreConfig, world::WorldConfig};
 use ehc_flight::FlightEnvelope;
-use ehc_mission::MissionConfig;
+use ehc_gps::GpsConfig;
+use ehc_mission::{GroundBaseConfig, MissionConfig};
 use ehc_sim::SimConfig;
+use ehc_tag_radio::TagRadioConfig;
 use serde::Deserialize;
 
 /// `[scenario]`: what this run is.
@@ -43,6 +45,12 @@ pub struct EhcConfig {
     pub core: CoreConfig,
     /// `[world]`.
     pub world: WorldConfig,
+    /// `[tag_radio]`.
+    pub tag_radio: TagRadioConfig,
+    /// `[gps]`.
+    pub gps: GpsConfig,
+    /// `[ground_base]`.
+    pub ground_base: GroundBaseConfig,
     /// `[flight]`.
     pub flight: FlightEnvelope,
     /// `[mission]`.
@@ -74,6 +82,9 @@ impl Validate for EhcConfig {
         v.section("scenario", &self.scenario);
         v.section("core", &self.core);
         v.section("world", &self.world);
+        v.section("tag_radio", &self.tag_radio);
+        v.section("gps", &self.gps);
+        v.section("ground_base", &self.ground_base);
         v.section("flight", &self.flight);
         v.section("mission", &self.mission);
         v.section("sim", &self.sim);

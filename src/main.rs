@@ -42,6 +42,21 @@ enum Command {
         #[arg(long, value_name = "N", default_value_t = 3)]
         repeat: u32,
     },
+    /// Print the elephant collar's power budget and battery life for a duty cycle.
+    TagBudget {
+        /// Configuration to read `[sim.tags]` from [default: configs/default.toml]
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Scenario overlaid on the configuration
+        #[arg(long, value_name = "FILE")]
+        scenario: Option<PathBuf>,
+        /// Hours per day the collar is awake (overrides `sim.tags.power.awake_hours_per_day`)
+        #[arg(long, value_name = "H")]
+        awake_hours: Option<f32>,
+        /// Reports per second while awake (overrides `sim.tags.report_rate_hz`)
+        #[arg(long, value_name = "HZ")]
+        report_rate: Option<f32>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -99,6 +114,52 @@ fn run(cli: Cli) -> Result<()> {
                 println!("wrote {}", f.display());
             }
             Ok(())
+        }
+        Command::TagBudget { config, scenario, awake_hours, report_rate } => {
+            let base = config.unwrap_or_else(default_config_path);
+            let cfg = load(&base, scenario.as_deref())?;
+            let mut tags = cfg.sim.tags.clone();
+            if let Some(h) = awake_hours {
+                anyhow::ensure!((0.0..=24.0).contains(&h), "--awake-hours must be within 0..24, got {h}");
+                tags.power.awake_hours_per_day = h;
+            }
+            if let Some(r) = report_rate {
+                anyhow::ensure!(r > 0.0 && r <= 50.0, "--report-rate must be within (0, 50] Hz, got {r}");
+                tags.report_rate_hz = r;
+            }
+            print_tag_budget(&tags);
+            Ok(())
+        }
+    }
+}
+
+fn print_tag_budget(tags: &ehc_sim::tag_device::TagsConfig) {
+    let p = &tags.power;
+    let duty = tags.duty_cycle();
+    let b = p.budget(&duty);
+    println!(
+        "collar duty cycle: awake {:.2} h/day, {:.2} reports/s awake, beacon listen every {:.1} s asleep",
+        p.awake_hours_per_day, tags.report_rate_hz, tags.listen_period_s
+    );
+    println!("  asleep  {:8.3} mA  ({:.3} mW at {:.1} V)", b.asleep_ma, b.asleep_ma * p.rail_v, p.rail_v);
+    println!("  awake   {:8.3} mA  ({:.1} mW)", b.awake_ma, b.awake_ma * p.rail_v);
+    println!("  average {:8.3} mA  = {:.2} mW", b.average_ma, b.average_mw);
+    println!(
+        "bank {:.0} mAh at {:.1} V ({:.1} Wh): {:.0} days",
+        p.bank_capacity_mah,
+        p.bank_voltage_v,
+        p.bank_capacity_mah * p.bank_voltage_v / 1000.0,
+        b.life_days
+    );
+    for v in [5.0f32, 3.7] {
+        if (v - p.bank_voltage_v).abs() > 1e-3 {
+            let mut other = p.clone();
+            other.bank_voltage_v = v;
+            println!(
+                "  (if the {:.0} mAh are counted at {v:.1} V: {:.0} days)",
+                p.bank_capacity_mah,
+                other.budget(&duty).life_days
+            );
         }
     }
 }

@@ -16,6 +16,38 @@ pub struct FamilyReport {
     pub last_flight_s: Option<f64>,
 }
 
+/// The collars' link and what the ground base made of it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RadioReport {
+    /// Packets the collars sent.
+    pub packets_sent: u64,
+    /// Packets the link delivered.
+    pub packets_delivered: u64,
+    /// Authenticated tag reports.
+    pub tag_reports: u64,
+    /// Bytes the XBee decoder dropped (noise, bad frames).
+    pub bytes_dropped: u64,
+    /// Tag packets rejected (forged, replayed, unknown tag, malformed).
+    pub packets_rejected: u64,
+    /// Drone GPS fixes published.
+    pub drone_gps_fixes: u64,
+}
+
+/// An intrusion event as reported.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct IntrusionRecord {
+    /// Simulated time, seconds.
+    pub time_s: f64,
+    /// `entered` or `left`.
+    pub event: String,
+    /// Tag.
+    pub tag_id: u16,
+    /// Herd name, if configured.
+    pub herd: Option<String>,
+    /// Position, ENU metres (east, north).
+    pub position_m: [f32; 2],
+}
+
 /// The run report. Every field but `wall_seconds` and `real_time_factor` is a simulated quantity,
 /// identical between runs with the same scenario and seed.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -40,6 +72,10 @@ pub struct RunReport {
     pub outcome: Outcome,
     /// Families and their flights.
     pub families: Vec<FamilyReport>,
+    /// The collars' radio link.
+    pub radio: RadioReport,
+    /// Intrusion events raised by the ground base.
+    pub intrusions: Vec<IntrusionRecord>,
     /// Mission events in order.
     pub mission_events: Vec<EventRecord>,
 }

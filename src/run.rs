@@ -5,14 +5,18 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use bevy::prelude::*;
-use ehc_mission::ScriptedMission;
-use ehc_sim::{Families, GroundTruth};
+use ehc_core::messages::IntrusionKind;
+use ehc_gps::GpsStats;
+use ehc_mission::ground_base::{write_geojson, write_movebank_csv};
+use ehc_mission::{GroundBase, ScriptedMission};
+use ehc_sim::{Families, GroundTruth, SimTags};
+use ehc_tag_radio::RadioLinkStats;
 
 use crate::app::sim_app;
 use crate::config::EhcConfig;
 use crate::plot::draw_map;
 use crate::record::{RunRecorder, TrajectoryWriter};
-use crate::report::{FamilyReport, RunReport};
+use crate::report::{FamilyReport, IntrusionRecord, RadioReport, RunReport};
 
 /// A simulated run in progress: the app plus what is needed to stop it.
 pub struct Simulation {
@@ -91,6 +95,38 @@ impl Simulation {
                 last_flight_s: f.last_flight_s,
             })
             .collect();
+        let link = world.resource::<RadioLinkStats>();
+        let tags = world.resource::<SimTags>();
+        let r = &link.rejected;
+        let radio = RadioReport {
+            packets_sent: tags.sent,
+            packets_delivered: tags.delivered,
+            tag_reports: link.tag_reports,
+            bytes_dropped: link.decoder.bytes_dropped,
+            packets_rejected: r.wrong_length
+                + r.unknown_version
+                + r.unknown_tag
+                + r.bad_mac
+                + r.duplicate
+                + r.too_old
+                + r.bad_field,
+            drone_gps_fixes: world.resource::<GpsStats>().fixes_published,
+        };
+        let intrusions = world
+            .resource::<GroundBase>()
+            .events
+            .iter()
+            .map(|e| IntrusionRecord {
+                time_s: e.stamp_s,
+                event: match e.kind {
+                    IntrusionKind::Entered => "entered".into(),
+                    IntrusionKind::Left => "left".into(),
+                },
+                tag_id: e.tag_id,
+                herd: e.herd.clone(),
+                position_m: [e.position_m.x, e.position_m.y],
+            })
+            .collect();
         RunReport {
             scenario: self.config.scenario.name.clone(),
             description: self.config.scenario.description.clone(),
@@ -102,6 +138,8 @@ impl Simulation {
             ended_because: ended_because.into(),
             outcome: recorder.outcome.clone(),
             families,
+            radio,
+            intrusions,
             mission_events: recorder.events.clone(),
         }
     }
@@ -142,6 +180,12 @@ pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutpu
     let trajectory_file = options.out_dir.as_deref().map(prepare_out_dir).transpose()?;
     let mut sim = Simulation::new(config);
     let every_steps = (config.core.step_hz / config.output.trajectory_rate_hz).round().max(1.0) as u64;
+    if let Some(dir) = &options.out_dir {
+        let path = dir.join("alerts.jsonl");
+        let _ = std::fs::remove_file(&path);
+        let mut base = sim.app.world_mut().resource_mut::<GroundBase>();
+        base.open_alert_log(&path).with_context(|| format!("cannot create {}", path.display()))?;
+    }
     {
         let mut recorder = sim.app.world_mut().resource_mut::<RunRecorder>();
         recorder.echo_events = options.echo_events;
@@ -198,6 +242,19 @@ pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutpu
         let title = format!("ehc sim: {} (seed {})", config.scenario.name, config.core.seed);
         draw_map(&map_path, &config.world, history, &title, config.output.map_size_px)?;
         files.push(map_path);
+        let base = sim.app.world().resource::<GroundBase>();
+        if let Some(err) = &base.alert_log_error {
+            anyhow::bail!("{err}");
+        }
+        files.push(dir.join("alerts.jsonl"));
+        for (name, write) in [
+            ("tags.geojson", write_geojson as fn(&Path, &[_]) -> std::io::Result<()>),
+            ("tags_movebank.csv", write_movebank_csv),
+        ] {
+            let path = dir.join(name);
+            write(&path, &base.track).with_context(|| format!("writing {}", path.display()))?;
+            files.push(path);
+        }
     }
     Ok(RunOutput { report, files })
 }

@@ -99,3 +99,16 @@ fn bad_duration_is_rejected() {
     let o = ehc(&["sim", "--duration=-3"]);
     assert_clean_failure(&o, &["--duration"]);
 }
+
+#[test]
+fn tag_budget_prints_the_papers_figures() {
+    let o = ehc(&["tag-budget"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("= 10.5"), "average power: {text}");
+    assert!(text.contains(": 198 days"), "{text}");
+    assert!(text.contains("3.7 V: 146 days") || text.contains("3.7 V: 147 days"), "{text}");
+    let busy = ehc(&["tag-budget", "--awake-hours", "4"]);
+    assert!(String::from_utf8_lossy(&busy.stdout).contains(": 55 days"));
+    assert_clean_failure(&ehc(&["tag-budget", "--awake-hours", "30"]), &["--awake-hours"]);
+}

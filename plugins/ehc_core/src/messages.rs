@@ -29,5 +29,6 @@ pub(crate) fn register_messages(app: &mut App) {
         .add_message::<VelocityCommand>()
         .add_message::<SoundCommand>()
         .add_message::<MissionEvent>()
-        .add_message::<IntrusionAlert>();
+        .add_message::<IntrusionEvent>()
+        .add_message::<DispatchRequest>();
 }

@@ -5,21 +5,24 @@
 //! with the mission issue; today this crate provides the piece it will build on: a **scripted
 //! waypoint mission** ([`waypoints`]) that flies a list of ENU waypoints (take off, transit, hold
 //! with or without the bee sound, land) through the same `VelocityCommand` interface the visual
-//! servo will use.
+//! servo will use. It also holds the **ground base** ([`ground_base`]): the farm station's
+//! geofence that turns collar reports into intrusion events, an alert log and dispatch requests.
 //!
 //! # Reads
-//! `VehicleState`.
+//! `VehicleState`, `TagReport` (ground base).
 //!
 //! # Writes
 //! `VelocityCommand`, `SoundCommand`, `MissionEvent` (`waypoint_reached`, `landed`,
-//! `mission_complete`); resource [`ScriptedMission`].
+//! `mission_complete`), `IntrusionEvent`, `DispatchRequest`; resources [`ScriptedMission`],
+//! [`GroundBase`].
 //!
 //! # Runs in
-//! [`MissionSystems::Advance`] in `EhcPhase::Decide`, [`MissionSystems::Command`] in
-//! `EhcPhase::Control`.
+//! [`MissionSystems::Advance`] and [`GroundBaseSystems`] in `EhcPhase::Decide`,
+//! [`MissionSystems::Command`] in `EhcPhase::Control`.
 //!
 //! # Configuration
-//! `[mission]` ([`MissionConfig`]): cruise speed, acceptance radius, gains and `[[mission.waypoints]]`.
+//! `[mission]` ([`MissionConfig`]): cruise speed, acceptance radius, gains and
+//! `[[mission.waypoints]]`; `[ground_base]` ([`GroundBaseConfig`]): geofence margins, herds.
 //!
 //! # Example
 //! ```
@@ -34,6 +37,8 @@
 //!     .add_plugins(ScriptedMissionPlugin(config));
 //! app.update();
 //! ```
+pub mod ground_base;
 pub mod waypoints;
 
+pub use ground_base::{GroundBase, GroundBaseConfig, GroundBasePlugin, GroundBaseSystems};
 pub use waypoints::{MissionConfig, MissionSystems, ScriptedMission, ScriptedMissionPlugin, Waypoint};

@@ -7,6 +7,8 @@ use serde::Deserialize;
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimConfig {
+    /// Unix time at the start of a run, seconds (GPS time of the simulated receivers).
+    pub start_unix_s: u64,
     /// `[sim.drone]`.
     pub drone: DroneConfig,
     /// `[sim.battery]`.
@@ -17,9 +19,32 @@ pub struct SimConfig {
     pub elephants: ElephantConfig,
     /// `[sim.bee_sound]`: the drone's emitter as elephants hear it.
     pub bee_sound: BeeSoundConfig,
+    /// `[sim.tags]`: the elephants' GPS collars.
+    pub tags: crate::tag_device::TagsConfig,
+    /// `[sim.radio]`: the XBee link from collars to the ground base.
+    pub radio: crate::radio_channel::RadioChannelConfig,
+    /// `[sim.drone_gps]`: the drone's GPS receiver.
+    pub drone_gps: DroneGpsConfig,
     /// `[[sim.herds]]`: the families present at the start.
     #[serde(default)]
     pub herds: Vec<HerdSpawn>,
+}
+
+/// `[sim.drone_gps]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DroneGpsConfig {
+    /// Sentences per second, Hz.
+    pub rate_hz: f64,
+    /// The receiver.
+    pub receiver: crate::gps_receiver::GpsReceiverConfig,
+}
+
+impl Validate for DroneGpsConfig {
+    fn validate(&self, v: &mut Validator) {
+        v.range("rate_hz", self.rate_hz, 0.1, 50.0);
+        v.section("receiver", &self.receiver);
+    }
 }
 
 /// `[sim.drone]`: the hexacopter's body and its velocity-setpoint inner loop.
@@ -189,6 +214,9 @@ impl Validate for SimConfig {
         v.section("wind", &self.wind);
         v.section("elephants", &self.elephants);
         v.section("bee_sound", &self.bee_sound);
+        v.section("tags", &self.tags);
+        v.section("radio", &self.radio);
+        v.section("drone_gps", &self.drone_gps);
         for (i, herd) in self.herds.iter().enumerate() {
             v.section(&format!("herds[{i}]"), herd);
         }

@@ -3,8 +3,10 @@
 //! A headless, deterministic world for ehc's autonomy: a local ENU frame anchored at the ground
 //! base, flat ground, the farm's protected area, the drone's home pad, a rapier rigid-body
 //! hexacopter flown through a velocity-setpoint inner loop ([`inner_loop`]) with battery
-//! ([`battery`]) and wind ([`wind`]), and elephant families ([`behaviour`], [`reaction`]) that
-//! walk, raid crops and run from the drone's bee sound. It is a *backend*: it feeds `Sense` and
+//! ([`battery`]), wind ([`wind`]) and a GPS receiver ([`drone_gps`]), and elephant families
+//! ([`behaviour`], [`reaction`]) that walk, raid crops and run from the drone's bee sound. With
+//! [`SimTagsPlugin`], the elephants wear GPS collars ([`tag_device`], [`tag_power`],
+//! [`gps_receiver`]) that report over a lossy XBee link ([`radio_channel`], [`tags`]). It is a *backend*: it feeds `Sense` and
 //! drains `Act`, exactly as the hardware backends do, so autonomy plugins never depend on it.
 //!
 //! World frame: ENU, metres (x east, y north, z up); rapier's gravity is set along −z.
@@ -12,16 +14,17 @@
 //! # Reads
 //! `VelocityCommand`, `SoundCommand` (in `Act`); resources [`SimConfigRes`],
 //! `ehc_core::world::WorldConfig`, `ehc_core::SeededRng` (streams `sim.wind`,
-//! `sim.elephants.walk`, `sim.elephants.reaction`, `sim.elephants.spawn`).
+//! `sim.elephants.walk`, `sim.elephants.reaction`, `sim.elephants.spawn`, `sim.drone_gps`,
+//! `sim.tags`, `sim.radio`).
 //!
 //! # Writes
-//! `VehicleState` (in `Sense`); resource [`GroundTruth`] (every step, after physics); rapier
-//! bodies and forces.
+//! `VehicleState`, `NmeaSentence` (drone GPS), `RadioBytes` (collars, with [`SimTagsPlugin`]) in
+//! `Sense`; resource [`GroundTruth`] (every step, after physics); rapier bodies and forces.
 //!
 //! # Runs in
 //! | set | schedule / phase | what |
 //! |---|---|---|
-//! | [`SimSystems::PublishSensors`] | `FixedUpdate` / `EhcPhase::Sense` | vehicle state |
+//! | [`SimSystems::PublishSensors`] | `FixedUpdate` / `EhcPhase::Sense` | vehicle state, drone GPS, collars |
 //! | [`SimSystems::ApplyCommands`] | `FixedUpdate` / `EhcPhase::Act` | drone inner loop, battery, wind |
 //! | [`SimSystems::WorldDynamics`] | `FixedUpdate` / `EhcPhase::Act`, after commands | elephants |
 //! | rapier `PhysicsSet`s | `FixedPostUpdate` | physics step |
@@ -46,10 +49,16 @@ pub mod battery;
 pub mod behaviour;
 pub mod config;
 pub mod drone;
+pub mod drone_gps;
 pub mod elephants;
+pub mod gps_receiver;
 pub mod ground_truth;
 pub mod inner_loop;
+pub mod radio_channel;
 pub mod reaction;
+pub mod tag_device;
+pub mod tag_power;
+pub mod tags;
 pub mod wind;
 pub mod world;
 
@@ -61,6 +70,7 @@ pub use config::SimConfig;
 pub use drone::SimDrone;
 pub use elephants::{Elephant, Families};
 pub use ground_truth::{DroneTruth, ElephantTruth, GroundTruth};
+pub use tags::{SimTags, SimTagsPlugin};
 pub use world::SimConfigRes;
 
 /// The simulator's public system sets (see the crate docs for where each runs).
@@ -104,6 +114,11 @@ impl Plugin for SimPlugin {
             // One physics step of exactly the control period per fixed step.
             .insert_resource(TimestepMode::Fixed { dt: step_s, substeps: 1 })
             .add_plugins(RapierPhysicsPlugin::<NoUserData>::default().in_schedule(FixedPostUpdate))
+            .add_plugins(drone_gps::SimDroneGpsPlugin {
+                receiver: self.sim.drone_gps.receiver.clone(),
+                rate_hz: self.sim.drone_gps.rate_hz,
+                start_unix_s: self.sim.start_unix_s,
+            })
             .add_systems(
                 Startup,
                 (world::spawn_static_world, drone::spawn_drone, elephants::spawn_elephants, set_gravity),

@@ -186,6 +186,7 @@ pub fn report(p: &TagPayload, stamp_s: StampS, enu: Option<&EnuFrame>) -> TagRep
         tag_id: p.tag_id,
         sequence: p.sequence,
         stamp_s,
+        fix_time_unix_s: p.gps_time_unix_s,
         fix: GpsFix {
             source: GpsSource::Tag(p.tag_id),
             stamp_s,

@@ -80,6 +80,8 @@ pub struct TagReport {
     pub sequence: u32,
     /// When the report was received.
     pub stamp_s: StampS,
+    /// UTC time of the tag's fix, Unix seconds (0 if the receiver had no time).
+    pub fix_time_unix_s: u32,
     /// The tag's fix.
     pub fix: GpsFix,
     /// Tag battery, millivolts.

@@ -1,0 +1,121 @@
+//! The drone's GPS receiver: NMEA GGA sentences of its true position plus receiver noise,
+//! published as `NmeaSentence` in `Sense` at the receiver's rate, exactly as a serial GPS would
+//! deliver them, and decoded by `ehc_gps` like real ones.
+use bevy::prelude::*;
+use ehc_core::prelude::*;
+use ehc_gps::EnuFrame;
+use ehc_gps::nmea::with_checksum;
+use nalgebra::Vector3;
+use rand_chacha::ChaCha8Rng;
+
+use crate::SimSystems;
+use crate::gps_receiver::{GpsReceiver, GpsReceiverConfig};
+use crate::ground_truth::GroundTruth;
+
+/// The drone's GPS.
+pub struct SimDroneGpsPlugin {
+    /// Receiver parameters.
+    pub receiver: GpsReceiverConfig,
+    /// Sentences per second, Hz.
+    pub rate_hz: f64,
+    /// Unix time at the start of the run, seconds (the sentences' UTC time).
+    pub start_unix_s: u64,
+}
+
+#[derive(Resource)]
+struct DroneGps {
+    receiver: GpsReceiver,
+    period_s: f64,
+    next_s: f64,
+    start_unix_s: u64,
+    rng: ChaCha8Rng,
+}
+
+impl Plugin for SimDroneGpsPlugin {
+    fn build(&self, app: &mut App) {
+        let seeds = *app.world().resource::<SeededRng>();
+        let mut receiver = GpsReceiver::new(self.receiver.clone());
+        receiver.power_on(0.0);
+        app.insert_resource(DroneGps {
+            receiver,
+            period_s: 1.0 / self.rate_hz,
+            next_s: 0.0,
+            start_unix_s: self.start_unix_s,
+            rng: seeds.stream("sim.drone_gps"),
+        })
+        .add_systems(FixedUpdate, emit_gga.in_set(SimSystems::PublishSensors));
+    }
+}
+
+fn emit_gga(
+    mut gps: ResMut<DroneGps>,
+    truth: Res<GroundTruth>,
+    world: Res<ehc_core::world::WorldConfig>,
+    step: Res<ControlStep>,
+    mut out: MessageWriter<NmeaSentence>,
+) {
+    let now = step.elapsed_s();
+    if truth.steps == 0 || now < gps.next_s {
+        return;
+    }
+    let gps = &mut *gps;
+    gps.next_s += gps.period_s;
+    let measured = gps.receiver.measure(truth.drone.position_m, now, &mut gps.rng);
+    let frame = EnuFrame::at_origin(&world.base);
+    let text = gga_sentence(
+        measured,
+        &frame,
+        gps.start_unix_s as f64 + now,
+        gps.receiver.hdop(),
+        gps.receiver.satellites(),
+    );
+    out.write(NmeaSentence { source: GpsSource::Drone, stamp_s: now, text });
+}
+
+/// A `$GPGGA` sentence for `position` (None: no fix, quality 0) at Unix time `unix_s`.
+pub fn gga_sentence(
+    position: Option<Vec3>,
+    frame: &EnuFrame,
+    unix_s: f64,
+    hdop: f32,
+    satellites: u8,
+) -> String {
+    let day_s = unix_s.rem_euclid(86_400.0);
+    let (h, m, s) = ((day_s / 3600.0) as u32, ((day_s % 3600.0) / 60.0) as u32, day_s % 60.0);
+    let time = format!("{h:02}{m:02}{s:05.2}");
+    let Some(p) = position else {
+        return with_checksum(&format!("GPGGA,{time},,,,,0,00,99.9,,M,,M,,"));
+    };
+    let g = frame.enu_to_geodetic(Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)));
+    let (lat, ns) = (g.lat_deg.abs(), if g.lat_deg >= 0.0 { 'N' } else { 'S' });
+    let (lon, ew) = (g.lon_deg.abs(), if g.lon_deg >= 0.0 { 'E' } else { 'W' });
+    let lat_field = format!("{:02}{:08.5}", lat.trunc() as u32, lat.fract() * 60.0);
+    let lon_field = format!("{:03}{:08.5}", lon.trunc() as u32, lon.fract() * 60.0);
+    // Geoid separation 0: the altitude field carries the ellipsoidal height.
+    with_checksum(&format!(
+        "GPGGA,{time},{lat_field},{ns},{lon_field},{ew},1,{satellites:02},{hdop:.1},{:.2},M,0.0,M,,",
+        g.alt_m
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ehc_core::world::GeoOrigin;
+
+    #[test]
+    fn gga_parses_back_to_the_position() {
+        let origin = GeoOrigin { lat_deg: 7.957, lon_deg: 80.76, alt_m: 180.0 };
+        let frame = EnuFrame::at_origin(&origin);
+        let text = gga_sentence(Some(Vec3::new(1000.0, -2000.0, 30.0)), &frame, 1_765_000_000.5, 1.2, 9);
+        let ehc_gps::NmeaMessage::Gga(gga) = ehc_gps::parse_sentence(&text).unwrap() else {
+            panic!("not a GGA: {text}");
+        };
+        let fix = ehc_gps::fix_from_gga(&gga, &Default::default(), Some(&frame), GpsSource::Drone, 0.0);
+        let enu = fix.expect("a valid fix").enu_m;
+        // GGA carries 1e-5 arc-minutes: about 2 cm.
+        assert!((enu - Vec3::new(1000.0, -2000.0, 30.0)).length() < 0.05, "{enu}");
+        let no_fix = gga_sentence(None, &frame, 0.0, 1.2, 9);
+        assert!(ehc_gps::parse_sentence(&no_fix).is_ok());
+    }
+}
