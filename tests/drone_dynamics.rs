@@ -149,3 +149,50 @@ hold_s = 10.0
     assert!(worst_after < 2.0, "drifted {worst_after:.2} m from the waypoint while holding");
     assert!(sim.truth().drone.distance_flown_m > 990.0);
 }
+
+/// The paper: a 4-mile (6.4 km) round trip is about the limit of the 12000 mAh pack. Forward
+/// flight costs about what hover does (drag is small at 5 m/s), so at a 5 m/s cruise the
+/// round trip (about 21 minutes) takes the whole pack.
+#[test]
+fn a_four_mile_round_trip_is_about_the_battery_limit() {
+    let cfg = config_from(
+        "roundtrip",
+        "
+[scenario]
+name = 'roundtrip'
+description = '3.2 km out and back at 5 m/s'
+duration_s = 2000.0
+[mission]
+cruise_speed_m_s = 5.0
+[[mission.waypoints]]
+position_m = [0.0, 0.0, 30.0]
+[[mission.waypoints]]
+position_m = [3218.0, 0.0, 30.0]
+[[mission.waypoints]]
+position_m = [0.0, 0.0, 30.0]
+",
+    );
+    let mut sim = Simulation::new(&cfg);
+    sim.step();
+    let mut remaining_at_3km = None;
+    while sim.time_s() < 2000.0 && sim.truth().drone.battery.remaining > 0.0 {
+        sim.step();
+        let d = &sim.truth().drone;
+        if remaining_at_3km.is_none() && d.position_m.x > 3000.0 {
+            remaining_at_3km = Some(d.battery.remaining);
+        }
+        let back = sim.app.world().resource::<ehc_mission::ScriptedMission>().complete;
+        if back {
+            break;
+        }
+    }
+    let d = &sim.truth().drone;
+    let flown_km = d.distance_flown_m / 1000.0;
+    let used = 1.0 - d.battery.remaining;
+    // Half-way, a little over half the pack is gone ...
+    let half = 1.0 - remaining_at_3km.expect("reached 3 km");
+    assert!((0.4..0.6).contains(&half), "used {:.0}% by 3 km", 100.0 * half);
+    // ... and the full 6.4 km round trip takes (nearly) all of it.
+    assert!(used > 0.9, "used only {:.0}% for {flown_km:.1} km", 100.0 * used);
+    assert!(flown_km > 5.9, "flew {flown_km:.1} km");
+}
