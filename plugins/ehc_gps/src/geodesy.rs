@@ -220,7 +220,7 @@ mod tests {
         // GeographicLib's example-Geocentric.cpp reverse case, X = 302 km, Y = 5636 km, Z = 2980 km;
         // pymap3d 3.2.0 ecef2geodetic: 27.992415475 N, 86.932790432 E, 9027.026651 m.
         let got = ecef_to_geodetic(Vector3::new(302e3, 5636e3, 2980e3));
-        assert_geo_near(got, Geodetic::new(27.992_415_475, 86.932_790_432, 9027.026_651), 2e-3);
+        assert_geo_near(got, Geodetic::new(27.992_415_475, 86.932_790_432, 9_027.026_651), 2e-3);
         // Poles and equator.
         let pole = ecef_to_geodetic(Vector3::new(0.0, 0.0, 6_356_752.314_245 + 10.0));
         assert!((pole.lat_deg - 90.0).abs() < 1e-12 && (pole.alt_m - 10.0).abs() < 1e-6, "{pole:?}");
@@ -253,12 +253,12 @@ mod tests {
         let frame = EnuFrame::new(Geodetic::new(7.95, 80.75, 180.0));
         // A point ~10.2 km away (6.6 km east, 7.7 km north).
         let enu = frame.geodetic_to_enu(Geodetic::new(8.02, 80.81, 240.0));
-        assert_vec_near(enu, [6614.521_974, 7742.469_701, 51.840_614], 1e-3);
+        assert_vec_near(enu, [6_614.521_974, 7_742.469_701, 51.840_614], 1e-3);
         let g = frame.enu_to_geodetic(Vector3::new(7000.0, -7000.0, 35.0));
         assert_geo_near(g, Geodetic::new(7.886_703_563_1, 80.813_476_325_9, 222.707_136), 1e-3);
         // pymap3d's own test origin (42, -82, 200): enu of (42.002582, -81.997752, 1139.7018).
         let frame = EnuFrame::new(Geodetic::new(42.0, -82.0, 200.0));
-        let enu = frame.geodetic_to_enu(Geodetic::new(42.002_582, -81.997_752, 1139.701_8));
+        let enu = frame.geodetic_to_enu(Geodetic::new(42.002_582, -81.997_752, 1_139.701_8));
         assert_vec_near(enu, [186.274_212, 286.845_088, 939.692_621], 1e-3);
     }
 

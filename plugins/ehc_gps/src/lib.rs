@@ -17,6 +17,11 @@
 //! field), a mandatory checksum, and no extra dependency tree (`nom`, `chrono`, `heapless`) in a
 //! two-core build.
 //!
+//! The parser is covered by property tests (GGA and RMC built from arbitrary valid field values
+//! round-trip) and a seeded run of 400 000 mutated and random sentences through the invariant
+//! checks of the `fuzzing` module (feature `fuzzing`); the `nmea` cargo-fuzz target in
+//! `plugins/ehc_tag_radio/fuzz/` runs the same checks for as long as wanted.
+//!
 //! # Reads
 //! - [`NmeaSentence`](ehc_core::messages::NmeaSentence) messages (from a backend, `Sense`).
 //! - [`WorldConfig`](ehc_core::world::WorldConfig) resource, if present: its `base` is the ENU
@@ -56,8 +61,12 @@
 //! assert_eq!(app.world().resource::<GpsStats>().fixes_published, 1);
 //! ```
 
+#[cfg(any(test, feature = "fuzzing"))]
+pub mod fuzzing;
 pub mod geodesy;
 pub mod nmea;
+#[cfg(test)]
+mod nmea_proptest;
 mod plugin;
 
 pub use geodesy::{EnuFrame, Geodetic, ecef_to_geodetic, geodetic_to_ecef};

@@ -625,8 +625,6 @@ impl fmt::Display for Talker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
 
     // The classic examples from the NMEA FAQ / gpsd's "NMEA 0183 revealed" page.
     const GGA: &str = "$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47";
@@ -805,36 +803,5 @@ mod tests {
         }
         let msg = parse_sentence(&with_checksum(cases[0].0)).unwrap_err().to_string();
         assert!(msg.contains("GGA") && msg.contains("latitude") && msg.contains("48x7.038"), "{msg}");
-    }
-
-    #[test]
-    fn random_bytes_never_panic() {
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let alphabet = b"$*,.0123456789ABCDEFGNPRSMVWXZ\r\n -";
-        for i in 0..20_000 {
-            let len = rng.random_range(0..100);
-            let bytes: Vec<u8> = (0..len)
-                .map(
-                    |_| if i % 2 == 0 { alphabet[rng.random_range(0..alphabet.len())] } else { rng.random() },
-                )
-                .collect();
-            let text = String::from_utf8_lossy(&bytes);
-            let _ = parse_sentence(&text);
-            // Random bodies with a correct checksum reach the field parsers.
-            let body = format!("GPGGA,{}", text.replace(['$', '*'], ""));
-            let _ = parse_sentence(&with_checksum(&body));
-            let body = format!("GNRMC,{}", text.replace(['$', '*'], ""));
-            let _ = parse_sentence(&with_checksum(&body));
-        }
-        // Mutations of the real sentences: each either parses or is rejected, never panics.
-        for base in [GGA, RMC] {
-            let body = &base[1..base.len() - 3];
-            for _ in 0..5_000 {
-                let mut b = body.as_bytes().to_vec();
-                let at = rng.random_range(0..b.len());
-                b[at] = alphabet[rng.random_range(0..alphabet.len())];
-                let _ = parse_sentence(&with_checksum(&String::from_utf8_lossy(&b)));
-            }
-        }
     }
 }

@@ -34,7 +34,9 @@
 //!   `bad_field`). Each rejection is logged (`log` crate, target `ehc_tag_radio`, warn) with its
 //!   reason and the sender's XBee address.
 //! - With [`SerialXbeePlugin`]: `RadioBytes` from the device, bytes to the device, and
-//!   [`SerialLinkStats`].
+//!   [`SerialLinkStats`]. A device lost mid-run (unplugged: reads and writes fail) is logged
+//!   and reopened every [`serial::RECONNECT_INTERVAL`] (1 s) without blocking the step; a device
+//!   missing or refused at start is an error naming the path.
 //!
 //! # Runs in
 //! `FixedUpdate`: decoding in [`EhcPhase::Perceive`](ehc_core::EhcPhase::Perceive) (set
@@ -67,9 +69,32 @@
 //! assert_eq!(app.world().resource::<RadioLinkStats>().bytes_received, 2);
 //! ```
 
+//!
+//! # Testing and fuzzing
+//! Besides unit tests, the codecs have property tests (`proptest`: every frame type round-trips
+//! through the streaming decoder in both API modes and any chunking; seal → open round-trips
+//! and no change to a sealed payload is accepted) and a seeded mutation run of 600 000 byte
+//! streams and payloads through the invariant checks of the `fuzzing` module (feature `fuzzing`),
+//! which prints its seed and the failing case; `EHC_FUZZ_SEED` and `EHC_FUZZ_CASES` change
+//! the seed and the number of cases. For longer runs, `fuzz/` holds cargo-fuzz targets
+//! (`xbee_decoder`, `tag_payload`, and `nmea` for [`ehc_gps`]), outside the workspace:
+//! ```text
+//! cargo install cargo-fuzz
+//! cd plugins/ehc_tag_radio/fuzz
+//! cargo +nightly fuzz run xbee_decoder -- -max_total_time=600
+//! cargo +nightly fuzz run tag_payload
+//! cargo +nightly fuzz run nmea
+//! ```
+//! A crash is saved under `fuzz/artifacts/<target>/`; `cargo +nightly fuzz run <target> <file>`
+//! replays it.
+
 pub mod auth;
+#[cfg(any(test, feature = "fuzzing"))]
+pub mod fuzzing;
 pub mod payload;
 mod plugin;
+#[cfg(test)]
+mod proptests;
 pub mod replay;
 pub mod serial;
 pub mod xbee;

@@ -146,7 +146,7 @@ impl TagKey {
     /// A key from hex digits (either case).
     pub fn from_hex(hex: &str) -> Result<Self, KeyError> {
         let digits = hex.as_bytes();
-        if digits.len() % 2 != 0 {
+        if !digits.len().is_multiple_of(2) {
             return Err(KeyError::NotHex("odd number of digits"));
         }
         let nibble = |c: u8| (c as char).to_digit(16).map(|d| d as u8);
@@ -229,6 +229,16 @@ impl TagPayload {
     }
 }
 
+/// `body` followed by its MAC, whatever the body holds: lets the fuzzers reach the field checks
+/// behind the MAC.
+#[cfg(any(test, feature = "fuzzing"))]
+pub(crate) fn sign_body(body: &[u8], key: &TagKey) -> Vec<u8> {
+    let tag = key.mac(body).finalize().into_bytes();
+    let mut out = body.to_vec();
+    out.extend_from_slice(&tag[..MAC_LEN]);
+    out
+}
+
 /// The tag id a payload claims, after checking version and length; use it to look up the key,
 /// then [`open`].
 pub fn claimed_tag_id(bytes: &[u8]) -> Result<u16, PayloadError> {
@@ -289,8 +299,6 @@ pub fn open(bytes: &[u8], key: &TagKey) -> Result<TagPayload, PayloadError> {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
 
     pub(crate) fn key(n: u8) -> TagKey {
         TagKey::new(&[n; 32]).unwrap()
@@ -412,19 +420,5 @@ pub(crate) mod tests {
         assert_eq!(TagKey::from_hex(&"ab".repeat(65)), Err(KeyError::Length(65)));
         assert!(TagKey::from_hex(&"éé".repeat(8)).is_err());
         assert_eq!(format!("{k:?}"), "TagKey(<16 bytes>)", "Debug must not print the key");
-    }
-
-    #[test]
-    fn random_bytes_never_panic() {
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        for _ in 0..20_000 {
-            let len = rng.random_range(0..50);
-            let mut b: Vec<u8> = (0..len).map(|_| rng.random()).collect();
-            if rng.random_bool(0.5) && !b.is_empty() {
-                b[0] = VERSION;
-            }
-            let _ = claimed_tag_id(&b);
-            assert!(open(&b, &key(1)).is_err());
-        }
     }
 }

@@ -6,7 +6,7 @@
 //! never used (it needs `/sys/class/tty` and udev); the path comes from the configuration.
 use std::io::{Read, Write};
 use std::sync::Mutex;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use bevy::prelude::*;
 use ehc_core::messages::RadioBytes;
@@ -56,7 +56,7 @@ impl Validate for SerialXbeeConfig {
 /// A serial-port failure; every message names the device.
 #[derive(Debug, thiserror::Error)]
 pub enum SerialError {
-    /// The device could not be opened or configured.
+    /// The device could not be opened or configured (missing, permission denied, not a tty).
     #[error("cannot open XBee serial device {path} at {baud} baud: {source}")]
     Open {
         /// Device path.
@@ -82,6 +82,12 @@ pub enum SerialError {
         /// Why.
         source: std::io::Error,
     },
+    /// The device was lost and has not been reopened yet.
+    #[error("XBee serial device {path} is disconnected (reopening it every {RECONNECT_INTERVAL:?})")]
+    Disconnected {
+        /// Device path.
+        path: String,
+    },
     /// The frame could not be encoded.
     #[error("cannot encode XBee frame for {path}: {source}")]
     Encode {
@@ -92,59 +98,102 @@ pub enum SerialError {
     },
 }
 
-/// An open XBee serial port.
+/// How often a lost device is reopened.
+pub const RECONNECT_INTERVAL: Duration = Duration::from_secs(1);
+
+/// Failed reopen attempts between two "still unavailable" log lines (one a minute).
+const LOG_EVERY_ATTEMPTS: u64 = 60;
+
+/// A lost device: since when, and when to try again.
+#[derive(Debug, Clone, Copy)]
+struct Outage {
+    since: Instant,
+    next_attempt: Instant,
+    failed_attempts: u64,
+    frames_dropped: u64,
+}
+
+/// An XBee serial port, reopened when it is lost.
+///
+/// A read or write error on an open port (the USB adapter unplugged: the kernel hangs the tty
+/// up, and every call fails with `EIO`) closes it and starts an outage: [`poll`](Self::poll)
+/// then tries to reopen the same path every [`RECONNECT_INTERVAL`], without waiting in between,
+/// logs the loss, the first failed attempt, one line a minute while it lasts and the
+/// reconnection, and counts all of them in [`SerialLinkStats`]. Frames sent meanwhile are
+/// dropped and counted as write errors. A device that comes back under another name (a
+/// different `/dev/ttyUSBn`) is found again if the configured path is a stable link
+/// (`/dev/serial/by-id/...`).
 #[derive(Resource)]
 pub struct SerialXbeeBackend {
     // `dyn SerialPort` is Send but not Sync; the mutex makes the resource Sync. Access is always
     // through `&mut self`, so it never blocks.
-    port: Mutex<Box<dyn SerialPort>>,
-    path: String,
+    port: Mutex<Option<Box<dyn SerialPort>>>,
+    config: SerialXbeeConfig,
     mode: ApiMode,
-    max_read_bytes: usize,
-    failing: bool,
+    outage: Option<Outage>,
 }
 
 impl std::fmt::Debug for SerialXbeeBackend {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SerialXbeeBackend").field("path", &self.path).field("mode", &self.mode).finish()
+        f.debug_struct("SerialXbeeBackend")
+            .field("path", &self.config.path)
+            .field("mode", &self.mode)
+            .field("connected", &self.is_connected())
+            .finish()
     }
+}
+
+fn open_port(config: &SerialXbeeConfig) -> Result<Box<dyn SerialPort>, SerialError> {
+    serialport::new(&config.path, config.baud)
+        .timeout(Duration::from_millis(config.write_timeout_ms))
+        .data_bits(serialport::DataBits::Eight)
+        .parity(serialport::Parity::None)
+        .stop_bits(serialport::StopBits::One)
+        .flow_control(serialport::FlowControl::None)
+        .open()
+        .map_err(|source| SerialError::Open { path: config.path.clone(), baud: config.baud, source })
+}
+
+/// Errors that say nothing about the device being gone.
+fn is_transient(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::{Interrupted, TimedOut, WouldBlock};
+    matches!(e.kind(), Interrupted | TimedOut | WouldBlock)
 }
 
 impl SerialXbeeBackend {
     /// Open and configure (8N1, raw, no flow control) the device in `config`; frames are written
-    /// in API `mode`.
+    /// in API `mode`. A device missing or refused at start is an error (naming the path), not
+    /// an outage: the configuration is more likely wrong than the cable.
     pub fn open(config: &SerialXbeeConfig, mode: ApiMode) -> Result<Self, SerialError> {
-        let port = serialport::new(&config.path, config.baud)
-            .timeout(Duration::from_millis(config.write_timeout_ms))
-            .data_bits(serialport::DataBits::Eight)
-            .parity(serialport::Parity::None)
-            .stop_bits(serialport::StopBits::One)
-            .flow_control(serialport::FlowControl::None)
-            .open()
-            .map_err(|source| SerialError::Open { path: config.path.clone(), baud: config.baud, source })?;
-        Ok(Self {
-            port: Mutex::new(port),
-            path: config.path.clone(),
-            mode,
-            max_read_bytes: config.max_read_bytes_per_step,
-            failing: false,
-        })
+        let port = open_port(config)?;
+        Ok(Self { port: Mutex::new(Some(port)), config: config.clone(), mode, outage: None })
     }
 
     /// The device path.
     pub fn path(&self) -> &str {
-        &self.path
+        &self.config.path
     }
 
-    fn port(&mut self) -> &mut Box<dyn SerialPort> {
-        self.port.get_mut().unwrap_or_else(|poisoned| poisoned.into_inner())
+    /// Whether the port is open (no outage).
+    pub fn is_connected(&self) -> bool {
+        self.outage.is_none()
     }
 
-    /// Everything received so far (up to the per-step limit), without waiting.
+    fn port(&mut self) -> Option<&mut Box<dyn SerialPort>> {
+        self.port.get_mut().unwrap_or_else(|poisoned| poisoned.into_inner()).as_mut()
+    }
+
+    fn disconnected(&self) -> SerialError {
+        SerialError::Disconnected { path: self.config.path.clone() }
+    }
+
+    /// Everything received so far (up to the per-step limit), without waiting. Errors are
+    /// returned as they are; [`poll`](Self::poll) is the variant that handles them.
     pub fn read_available(&mut self) -> Result<Vec<u8>, SerialError> {
-        let max = self.max_read_bytes;
-        let path = self.path.clone();
-        let port = self.port();
+        let max = self.config.max_read_bytes_per_step;
+        let path = self.config.path.clone();
+        let disconnected = self.disconnected();
+        let port = self.port().ok_or(disconnected)?;
         let mut out = Vec::new();
         while out.len() < max {
             let waiting = port
@@ -157,22 +206,95 @@ impl SerialXbeeBackend {
             let want = (waiting as usize).min(max - start);
             out.resize(start + want, 0);
             match port.read(&mut out[start..]) {
+                // Bytes were waiting, yet end of file: the tty was hung up.
                 Ok(0) => {
-                    out.truncate(start);
-                    break;
+                    let source = std::io::Error::new(std::io::ErrorKind::UnexpectedEof, "device hung up");
+                    return Err(SerialError::Read { path, source });
                 }
                 Ok(n) => out.truncate(start + n),
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => out.truncate(start),
+                Err(e) if is_transient(&e) => out.truncate(start),
                 Err(e) => return Err(SerialError::Read { path, source: e }),
             }
         }
         Ok(out)
     }
 
+    /// One control step's reading: the bytes that arrived, or none while the device is lost.
+    /// A read failure closes the port and starts reconnecting; while disconnected, a reopen is
+    /// tried when `now` is [`RECONNECT_INTERVAL`] past the last try. Never waits for the
+    /// device. Counts everything in `stats` and logs (target `ehc_tag_radio`) the loss (error),
+    /// failed reopens (warn, the first and one a minute) and the reconnection (info).
+    pub fn poll(&mut self, now: Instant, stats: &mut SerialLinkStats) -> Vec<u8> {
+        if self.outage.is_some() && !self.try_reconnect(now, stats) {
+            return Vec::new();
+        }
+        match self.read_available() {
+            Ok(bytes) => {
+                stats.bytes_read += bytes.len() as u64;
+                bytes
+            }
+            Err(e) => {
+                stats.read_errors += 1;
+                self.lose(now, &e, stats);
+                Vec::new()
+            }
+        }
+    }
+
+    /// Close the port after `e` and start an outage.
+    fn lose(&mut self, now: Instant, e: &SerialError, stats: &mut SerialLinkStats) {
+        // Dropping the port closes the fd and releases the exclusive lock, so the same device
+        // can be reopened.
+        *self.port.get_mut().unwrap_or_else(|p| p.into_inner()) = None;
+        stats.disconnects += 1;
+        log::error!(target: "ehc_tag_radio", "{e}: device lost, reopening it every {RECONNECT_INTERVAL:?}");
+        self.outage = Some(Outage { since: now, next_attempt: now, failed_attempts: 0, frames_dropped: 0 });
+    }
+
+    /// Reopen if an attempt is due; whether the port is open afterwards.
+    fn try_reconnect(&mut self, now: Instant, stats: &mut SerialLinkStats) -> bool {
+        let Some(mut outage) = self.outage else { return true };
+        if now < outage.next_attempt {
+            return false;
+        }
+        stats.reconnect_attempts += 1;
+        match open_port(&self.config) {
+            Ok(port) => {
+                *self.port.get_mut().unwrap_or_else(|p| p.into_inner()) = Some(port);
+                self.outage = None;
+                stats.reconnects += 1;
+                log::info!(
+                    target: "ehc_tag_radio",
+                    "XBee serial device {} reopened after {:.1?} ({} failed attempts, {} frames not sent)",
+                    self.config.path,
+                    now.saturating_duration_since(outage.since),
+                    outage.failed_attempts,
+                    outage.frames_dropped
+                );
+                true
+            }
+            Err(e) => {
+                outage.failed_attempts += 1;
+                outage.next_attempt = now + RECONNECT_INTERVAL;
+                if outage.failed_attempts % LOG_EVERY_ATTEMPTS == 1 {
+                    log::warn!(
+                        target: "ehc_tag_radio",
+                        "{e}; still unavailable after {} attempts over {:.0?}, retrying every {RECONNECT_INTERVAL:?}",
+                        outage.failed_attempts,
+                        now.saturating_duration_since(outage.since)
+                    );
+                }
+                self.outage = Some(outage);
+                false
+            }
+        }
+    }
+
     /// Write raw bytes (a complete encoded frame).
     pub fn write_bytes(&mut self, bytes: &[u8]) -> Result<(), SerialError> {
-        let path = self.path.clone();
-        let port = self.port();
+        let path = self.config.path.clone();
+        let disconnected = self.disconnected();
+        let port = self.port().ok_or(disconnected)?;
         port.write_all(bytes)
             .and_then(|()| port.flush())
             .map_err(|source| SerialError::Write { path, source })
@@ -182,9 +304,35 @@ impl SerialXbeeBackend {
     pub fn send(&mut self, frame: &XbeeFrame) -> Result<usize, SerialError> {
         let bytes = frame
             .encode(self.mode)
-            .map_err(|source| SerialError::Encode { path: self.path.clone(), source })?;
+            .map_err(|source| SerialError::Encode { path: self.config.path.clone(), source })?;
         self.write_bytes(&bytes)?;
         Ok(bytes.len())
+    }
+
+    /// [`send`](Self::send), counted in `stats`: a frame sent while the device is lost is
+    /// dropped (logged once per outage); a write failure other than a timeout starts an outage.
+    pub fn send_counted(&mut self, frame: &XbeeFrame, now: Instant, stats: &mut SerialLinkStats) {
+        match self.send(frame) {
+            Ok(n) => {
+                stats.frames_written += 1;
+                stats.bytes_written += n as u64;
+            }
+            Err(e) => {
+                stats.write_errors += 1;
+                match (&e, self.outage.as_mut()) {
+                    (SerialError::Disconnected { .. }, Some(outage)) => {
+                        outage.frames_dropped += 1;
+                        if outage.frames_dropped == 1 {
+                            log::warn!(target: "ehc_tag_radio", "{e}: XBee frames are dropped until it is back");
+                        }
+                    }
+                    (SerialError::Write { source, .. }, _) if !is_transient(source) => {
+                        self.lose(now, &e, stats)
+                    }
+                    _ => log::error!(target: "ehc_tag_radio", "{e}"),
+                }
+            }
+        }
     }
 }
 
@@ -206,8 +354,14 @@ pub struct SerialLinkStats {
     pub bytes_written: u64,
     /// Failed reads.
     pub read_errors: u64,
-    /// Failed writes.
+    /// Failed writes, frames dropped while disconnected included.
     pub write_errors: u64,
+    /// Times the device was lost (a read or write failed and the port was closed).
+    pub disconnects: u64,
+    /// Reopen attempts while disconnected, successful ones included.
+    pub reconnect_attempts: u64,
+    /// Successful reopens.
+    pub reconnects: u64,
 }
 
 /// Adds an opened [`SerialXbeeBackend`]: `Sense` publishes `RadioBytes`, `Act` sends
@@ -244,29 +398,18 @@ impl Plugin for SerialXbeePlugin {
     }
 }
 
+// The reconnect clock is the wall clock: it is about real hardware coming back, whatever the
+// control step's pace.
 fn read_serial(
     mut backend: ResMut<SerialXbeeBackend>,
     step: Option<Res<ControlStep>>,
     mut stats: ResMut<SerialLinkStats>,
     mut out: MessageWriter<RadioBytes>,
 ) {
-    match backend.read_available() {
-        Ok(bytes) => {
-            backend.failing = false;
-            if !bytes.is_empty() {
-                stats.bytes_read += bytes.len() as u64;
-                let stamp_s = step.map_or(0.0, |s| s.elapsed_s());
-                out.write(RadioBytes { stamp_s, bytes });
-            }
-        }
-        Err(e) => {
-            stats.read_errors += 1;
-            // Log the first failure of a run of them, not one per control step.
-            if !backend.failing {
-                log::error!(target: "ehc_tag_radio", "{e}");
-                backend.failing = true;
-            }
-        }
+    let bytes = backend.poll(Instant::now(), &mut stats);
+    if !bytes.is_empty() {
+        let stamp_s = step.map_or(0.0, |s| s.elapsed_s());
+        out.write(RadioBytes { stamp_s, bytes });
     }
 }
 
@@ -276,16 +419,7 @@ fn write_serial(
     mut stats: ResMut<SerialLinkStats>,
 ) {
     for XbeeTransmit { frame } in frames.read() {
-        match backend.send(frame) {
-            Ok(n) => {
-                stats.frames_written += 1;
-                stats.bytes_written += n as u64;
-            }
-            Err(e) => {
-                stats.write_errors += 1;
-                log::error!(target: "ehc_tag_radio", "{e}");
-            }
-        }
+        backend.send_counted(frame, Instant::now(), &mut stats);
     }
 }
 
@@ -300,7 +434,6 @@ mod tests {
     use nix::fcntl::{FcntlArg, OFlag, fcntl};
     use std::fs::File;
     use std::os::fd::OwnedFd;
-    use std::time::Instant;
 
     /// A pty pair: the master as a non-blocking file (the "XBee" side), the slave's path for the
     /// backend, and the slave fd kept open for the pair's lifetime.
@@ -424,5 +557,147 @@ mod tests {
             (stats.frames_written, stats.bytes_written, stats.write_errors),
             (1, want.len() as u64, 0)
         );
+    }
+
+    /// A path for a symlink to a pty slave, unique to this test process and `name`.
+    fn link_path(name: &str) -> std::path::PathBuf {
+        std::env::temp_dir().join(format!("ehc-xbee-{}-{name}", std::process::id()))
+    }
+
+    fn point_link(link: &std::path::Path, target: &str) {
+        let _ = std::fs::remove_file(link);
+        std::os::unix::fs::symlink(target, link).expect("symlink");
+    }
+
+    fn poll_until(backend: &mut SerialXbeeBackend, stats: &mut SerialLinkStats, want: usize) -> Vec<u8> {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        let mut got = Vec::new();
+        while got.len() < want && Instant::now() < deadline {
+            got.extend(backend.poll(Instant::now(), stats));
+        }
+        got
+    }
+
+    #[test]
+    fn an_unplugged_device_is_logged_and_reopened_every_second() {
+        crate::test_log::install();
+        let frame = XbeeFrame::ReceivePacket(ReceivePacket {
+            src_addr64: 0x0013_A200_0000_0001,
+            src_addr16: 0x0001,
+            options: 0x01,
+            payload: sample(4, 1).seal(&key(1)).to_vec(),
+        });
+        let wire = frame.encode(ApiMode::Escaped).unwrap();
+        // The backend's path is a symlink, like /dev/serial/by-id/..., re-pointed to a new pty
+        // when the "device" comes back (a new pty has a new /dev/pts/N).
+        let link = link_path("replug");
+        let (mut master, slave_path, slave) = pty();
+        point_link(&link, &slave_path);
+        let cfg = config(link.to_str().unwrap());
+        let mut backend = SerialXbeeBackend::open(&cfg, ApiMode::Escaped).unwrap();
+        let mut stats = SerialLinkStats::default();
+        master.write_all(&wire).unwrap();
+        assert_eq!(poll_until(&mut backend, &mut stats, wire.len()), wire);
+        assert!(backend.is_connected());
+
+        // Unplug: the master goes away, the kernel hangs the slave up.
+        drop(master);
+        drop(slave);
+        let t0 = Instant::now();
+        assert_eq!(backend.poll(t0, &mut stats), Vec::<u8>::new());
+        assert!(!backend.is_connected());
+        assert_eq!((stats.read_errors, stats.disconnects, stats.reconnect_attempts), (1, 1, 0), "{stats:?}");
+        let logs = crate::test_log::lines();
+        let path = link.to_str().unwrap();
+        assert!(
+            logs.iter().any(|l| l.starts_with("ERROR") && l.contains(path) && l.contains("lost")),
+            "{logs:?}"
+        );
+        // Sending meanwhile drops the frame, counted, without touching the device.
+        backend.send_counted(&frame, t0, &mut stats);
+        assert!(matches!(backend.send(&frame), Err(SerialError::Disconnected { .. })));
+        assert_eq!((stats.write_errors, stats.frames_written), (1, 0));
+
+        // The first attempt is due at once; it fails (the old pty is gone), and the next waits
+        // a full interval.
+        assert!(backend.poll(t0, &mut stats).is_empty());
+        assert_eq!(stats.reconnect_attempts, 1);
+        assert!(backend.poll(t0 + RECONNECT_INTERVAL / 2, &mut stats).is_empty());
+        assert_eq!(stats.reconnect_attempts, 1, "retried before the interval");
+        assert!(backend.poll(t0 + RECONNECT_INTERVAL, &mut stats).is_empty());
+        assert_eq!((stats.reconnect_attempts, stats.reconnects), (2, 0));
+        let logs = crate::test_log::lines();
+        assert!(
+            logs.iter().any(|l| l.starts_with("WARN") && l.contains(path) && l.contains("still unavailable")),
+            "{logs:?}"
+        );
+
+        // Plug back in: a new pty behind the same path. The next due attempt reopens it.
+        let (mut master, slave_path, _slave) = pty();
+        point_link(&link, &slave_path);
+        let t1 = t0 + 2 * RECONNECT_INTERVAL;
+        assert!(backend.poll(t1, &mut stats).is_empty());
+        assert!(backend.is_connected(), "{stats:?}");
+        assert_eq!((stats.reconnect_attempts, stats.reconnects, stats.disconnects), (3, 1, 1));
+        // (Written only now: until the backend opens it, the new pty is not in raw mode.)
+        master.write_all(&wire).unwrap();
+        assert_eq!(poll_until(&mut backend, &mut stats, wire.len()), wire);
+        let logs = crate::test_log::lines();
+        assert!(
+            logs.iter().any(|l| l.starts_with("INFO") && l.contains(path) && l.contains("reopened")),
+            "{logs:?}"
+        );
+        // And writing works again.
+        backend.send_counted(&frame, t1, &mut stats);
+        assert_eq!(stats.frames_written, 1);
+        assert_eq!(read_master(&mut master, wire.len()), wire);
+        let _ = std::fs::remove_file(&link);
+    }
+
+    #[test]
+    fn app_survives_the_device_going_away() {
+        let (master, path, slave) = pty();
+        let mut app = App::new();
+        app.add_plugins((
+            MinimalPlugins,
+            EhcCorePlugin::simulated(30.0, 1),
+            SerialXbeePlugin::open(&config(&path), ApiMode::Escaped).unwrap(),
+        ));
+        app.update();
+        drop((master, slave));
+        for _ in 0..5 {
+            app.world_mut().write_message(XbeeTransmit {
+                frame: XbeeFrame::Other { frame_type: 0x08, data: b"NI".to_vec() },
+            });
+            app.update();
+        }
+        let stats = *app.world().resource::<SerialLinkStats>();
+        assert_eq!(stats.disconnects, 1, "{stats:?}");
+        assert!(stats.reconnect_attempts >= 1 && stats.reconnects == 0, "{stats:?}");
+        assert!(stats.write_errors >= 1 && stats.frames_written == 0, "{stats:?}");
+        assert!(!app.world().resource::<SerialXbeeBackend>().is_connected());
+    }
+
+    #[test]
+    fn paths_that_are_not_serial_devices_are_errors_naming_them() {
+        let file = link_path("regular-file");
+        std::fs::write(&file, b"not a tty").unwrap();
+        let dir = std::env::temp_dir();
+        for path in [file.to_str().unwrap(), "/dev/null", dir.to_str().unwrap()] {
+            let err = SerialXbeeBackend::open(&config(path), ApiMode::Escaped).unwrap_err();
+            let msg = err.to_string();
+            assert!(matches!(err, SerialError::Open { .. }) && msg.contains(path), "{msg}");
+        }
+        // Permission denied: a file the process may not open. Root may open anything, so there
+        // the same file is refused as "not a tty" instead (checked above).
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o000)).unwrap();
+        let err = SerialXbeeBackend::open(&config(file.to_str().unwrap()), ApiMode::Escaped).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains(file.to_str().unwrap()), "{msg}");
+        if !nix::unistd::geteuid().is_root() {
+            assert!(msg.to_lowercase().contains("permission denied"), "{msg}");
+        }
+        let _ = std::fs::remove_file(&file);
     }
 }

@@ -494,8 +494,6 @@ impl XbeeDecoder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
 
     /// Digi's broadcast Transmit Request carrying "Broadcast" (XBee/XBee-PRO Zigbee user guide,
     /// "Transmit Request frame - 0x10" example).
@@ -737,116 +735,6 @@ mod tests {
         let at = encode_frame_data(&[0x88, 0x01, b'N', b'I', 0x00], ApiMode::Escaped).unwrap();
         let (out, _) = decode_all(ApiMode::Escaped, &[&at]);
         assert_eq!(out, vec![Ok(XbeeFrame::Other { frame_type: 0x88, data: vec![0x01, b'N', b'I', 0] })]);
-    }
-
-    fn random_frame(rng: &mut ChaCha8Rng) -> XbeeFrame {
-        let payload: Vec<u8> = (0..rng.random_range(0..120))
-            .map(|_| {
-                if rng.random_bool(0.2) {
-                    [START, ESCAPE, XON, XOFF][rng.random_range(0..4)]
-                } else {
-                    rng.random()
-                }
-            })
-            .collect();
-        match rng.random_range(0..4) {
-            0 => XbeeFrame::TransmitRequest(TransmitRequest {
-                frame_id: rng.random(),
-                dest_addr64: rng.random(),
-                dest_addr16: rng.random(),
-                broadcast_radius: rng.random(),
-                options: rng.random(),
-                payload,
-            }),
-            1 => XbeeFrame::ReceivePacket(ReceivePacket {
-                src_addr64: rng.random(),
-                src_addr16: rng.random(),
-                options: rng.random(),
-                payload,
-            }),
-            2 => XbeeFrame::TransmitStatus(TransmitStatus {
-                frame_id: rng.random(),
-                dest_addr16: rng.random(),
-                retry_count: rng.random(),
-                delivery_status: rng.random(),
-                discovery_status: rng.random(),
-            }),
-            _ => {
-                let mut ty: u8 = rng.random();
-                while matches!(ty, 0x10 | 0x90 | 0x8B) {
-                    ty = rng.random();
-                }
-                XbeeFrame::Other { frame_type: ty, data: payload }
-            }
-        }
-    }
-
-    #[test]
-    fn random_frames_round_trip_in_random_chunks() {
-        let mut rng = ChaCha8Rng::seed_from_u64(2024);
-        for mode in [ApiMode::Unescaped, ApiMode::Escaped] {
-            for _ in 0..300 {
-                let frames: Vec<XbeeFrame> =
-                    (0..rng.random_range(1..6)).map(|_| random_frame(&mut rng)).collect();
-                let stream: Vec<u8> = frames.iter().flat_map(|f| f.encode(mode).unwrap()).collect();
-                let mut d = XbeeDecoder::new(mode, 512);
-                let mut got = Vec::new();
-                let mut rest = &stream[..];
-                while !rest.is_empty() {
-                    let (a, b) = rest.split_at(rng.random_range(1..=rest.len().min(40)));
-                    d.push(a);
-                    rest = b;
-                    while let Some(f) = d.next_frame() {
-                        got.push(f.expect("clean stream"));
-                    }
-                }
-                assert_eq!(got, frames);
-                let want = DecoderStats {
-                    frames: frames.len() as u64,
-                    frame_bytes: stream.len() as u64,
-                    ..Default::default()
-                };
-                assert_eq!(*d.stats(), want);
-            }
-        }
-    }
-
-    #[test]
-    fn random_noise_never_panics_and_every_byte_is_accounted_for() {
-        let mut rng = ChaCha8Rng::seed_from_u64(99);
-        for mode in [ApiMode::Unescaped, ApiMode::Escaped] {
-            let mut d = XbeeDecoder::new(mode, 64);
-            let mut total_in = 0u64;
-            let mut good_frames = 0u64;
-            for _ in 0..3000 {
-                // Noise, biased towards special bytes, with real frames mixed in.
-                let mut chunk: Vec<u8> = (0..rng.random_range(0..60))
-                    .map(|_| if rng.random_bool(0.1) { START } else { rng.random() })
-                    .collect();
-                if rng.random_bool(0.3) {
-                    let f = XbeeFrame::TransmitStatus(TransmitStatus {
-                        frame_id: rng.random(),
-                        dest_addr16: rng.random(),
-                        retry_count: 0,
-                        delivery_status: 0,
-                        discovery_status: 0,
-                    });
-                    chunk.extend(f.encode(mode).unwrap());
-                }
-                total_in += chunk.len() as u64;
-                d.push(&chunk);
-                while let Some(r) = d.next_frame() {
-                    if r.is_ok() {
-                        good_frames += 1;
-                    }
-                }
-            }
-            let s = d.stats();
-            assert!(good_frames > 500, "{s:?}");
-            // Every byte is in a decoded frame, dropped, or still buffered.
-            assert_eq!(total_in, s.frame_bytes + s.bytes_dropped + d.buffered_len() as u64, "{s:?}");
-            assert!(d.buffered_len() <= 2 * (64 + 3) + 1);
-        }
     }
 
     #[test]
