@@ -50,8 +50,12 @@ fn headless_base(cfg: &EhcConfig) -> App {
     // A simulated run is synchronous (nothing is spawned on task pools), so it skips the
     // TaskPoolPlugin, whose per-update tick of the pools costs about 7% of a simulation step;
     // the pools still exist for whatever asks for them.
-    app.add_plugins((MinimalPlugins.build().disable::<bevy::app::TaskPoolPlugin>(), StatesPlugin, TransformPlugin))
-        .add_plugins(EhcCorePlugin { config: cfg.core.clone() });
+    app.add_plugins((
+        MinimalPlugins.build().disable::<bevy::app::TaskPoolPlugin>(),
+        StatesPlugin,
+        TransformPlugin,
+    ))
+    .add_plugins(EhcCorePlugin { config: cfg.core.clone() });
     bevy::tasks::ComputeTaskPool::get_or_init(bevy::tasks::TaskPool::default);
     bevy::tasks::AsyncComputeTaskPool::get_or_init(bevy::tasks::TaskPool::default);
     bevy::tasks::IoTaskPool::get_or_init(bevy::tasks::TaskPool::default);
