@@ -559,6 +559,56 @@ mod tests {
         );
     }
 
+    #[test]
+    fn frames_written_in_random_chunks_over_a_pty_all_decode() {
+        use rand::{Rng, SeedableRng};
+        let (mut master, path, _slave) = pty();
+        let radio = TagRadioConfig {
+            keys: vec![TagKeyConfig { tag_id: 4, key_hex: "01".repeat(32) }],
+            serial: config(&path),
+            ..TagRadioConfig::default()
+        };
+        let mut app = App::new();
+        app.add_plugins((
+            MinimalPlugins,
+            EhcCorePlugin::simulated(30.0, 1),
+            TagRadioPlugin::new(radio.clone()),
+            SerialXbeePlugin::open(&radio.serial, radio.api_mode).unwrap(),
+        ));
+        app.update();
+        // 40 frames, back to back, cut at random points and written with pauses between chunks.
+        let mut stream = Vec::new();
+        for seq in 1..=40u32 {
+            let rx = XbeeFrame::ReceivePacket(ReceivePacket {
+                src_addr64: 0x0013_A200_0000_0004,
+                src_addr16: 0xFFFE,
+                options: 0x01,
+                payload: sample(4, seq).seal(&key(1)).to_vec(),
+            });
+            stream.extend(rx.encode(radio.api_mode).unwrap());
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let mut sequences = Vec::new();
+        let mut rest = &stream[..];
+        while !rest.is_empty() {
+            let n = rng.random_range(1..=rest.len().min(97));
+            master.write_all(&rest[..n]).unwrap();
+            rest = &rest[n..];
+            app.update();
+            let mut msgs = app.world_mut().resource_mut::<Messages<TagReport>>();
+            sequences.extend(msgs.drain().map(|r| r.sequence));
+        }
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while sequences.len() < 40 && Instant::now() < deadline {
+            app.update();
+            let mut msgs = app.world_mut().resource_mut::<Messages<TagReport>>();
+            sequences.extend(msgs.drain().map(|r| r.sequence));
+        }
+        assert_eq!(sequences, (1..=40).collect::<Vec<_>>());
+        let stats = app.world().resource::<RadioLinkStats>();
+        assert_eq!(stats.decoder.bytes_dropped, 0, "{stats:?}");
+    }
+
     /// A path for a symlink to a pty slave, unique to this test process and `name`.
     fn link_path(name: &str) -> std::path::PathBuf {
         std::env::temp_dir().join(format!("ehc-xbee-{}-{name}", std::process::id()))
