@@ -1,0 +1,198 @@
+//! One PID loop, as a flight controller needs it.
+//!
+//! `u = k_p·e + k_i·∫e − k_d·d(y_f)/dt`, with
+//! * **derivative on the measurement** (not the error), through a first-order low-pass filter of
+//!   time constant `derivative_filter_s`, so a setpoint step gives no derivative kick and pixel
+//!   noise is not amplified (Åström & Hägglund, *Advanced PID Control*, 2006, §3.3);
+//! * **anti-windup by conditional integration (clamping)**: the integrator stops while the output
+//!   is saturated in the direction the error would push it, and is bounded by `integral_limit`;
+//! * **output limits** and a **rate limit** on how fast the output may change;
+//! * **reset** on mode change, and **coasting** when the measurement is missing: the output decays
+//!   toward zero with the filter time constant instead of jumping, and the integrator freezes.
+use serde::Deserialize;
+
+/// Gains and limits of one loop.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PidGains {
+    /// Proportional gain.
+    pub kp: f32,
+    /// Integral gain, per second.
+    pub ki: f32,
+    /// Derivative gain, seconds.
+    pub kd: f32,
+    /// Low-pass time constant of the derivative, seconds.
+    pub derivative_filter_s: f32,
+    /// Bound on the integral term's contribution (absolute, output units).
+    pub integral_limit: f32,
+    /// Output bound (absolute, output units).
+    pub output_limit: f32,
+    /// Largest output change per second (output units per second).
+    pub rate_limit_per_s: f32,
+}
+
+/// One loop's state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pid {
+    gains: PidGains,
+    integral: f32,
+    filtered_measurement: Option<f32>,
+    derivative: f32,
+    output: f32,
+}
+
+impl Pid {
+    /// A loop at rest.
+    pub fn new(gains: PidGains) -> Self {
+        Self { gains, integral: 0.0, filtered_measurement: None, derivative: 0.0, output: 0.0 }
+    }
+
+    /// Forget all state (on a mode change).
+    pub fn reset(&mut self) {
+        *self = Self::new(self.gains);
+    }
+
+    /// The last output.
+    pub fn output(&self) -> f32 {
+        self.output
+    }
+
+    /// The integral term now.
+    pub fn integral_term(&self) -> f32 {
+        self.gains.ki * self.integral
+    }
+
+    /// One step with a measurement: returns the new output.
+    pub fn update(&mut self, setpoint: f32, measurement: f32, dt_s: f32) -> f32 {
+        if !(setpoint.is_finite() && measurement.is_finite()) || dt_s <= 0.0 {
+            return self.coast(dt_s.max(0.0));
+        }
+        let g = self.gains;
+        let error = setpoint - measurement;
+        // Filtered derivative of the measurement.
+        let alpha = dt_s / (g.derivative_filter_s + dt_s);
+        match self.filtered_measurement {
+            None => {
+                self.filtered_measurement = Some(measurement);
+                self.derivative = 0.0;
+            }
+            Some(previous) => {
+                let filtered = previous + alpha * (measurement - previous);
+                self.derivative = (filtered - previous) / dt_s;
+                self.filtered_measurement = Some(filtered);
+            }
+        }
+        let unsaturated_without_new_integral = g.kp * error + g.ki * self.integral - g.kd * self.derivative;
+        // Conditional integration: not while saturated and pushing further into saturation.
+        let saturated_high = unsaturated_without_new_integral >= g.output_limit && error > 0.0;
+        let saturated_low = unsaturated_without_new_integral <= -g.output_limit && error < 0.0;
+        if !(saturated_high || saturated_low) && g.ki != 0.0 {
+            let bound = g.integral_limit / g.ki.abs();
+            self.integral = (self.integral + error * dt_s).clamp(-bound, bound);
+        }
+        let raw = g.kp * error + g.ki * self.integral - g.kd * self.derivative;
+        self.apply(raw, dt_s)
+    }
+
+    /// One step without a measurement (target lost this frame): decay toward zero.
+    pub fn coast(&mut self, dt_s: f32) -> f32 {
+        let decay = (-dt_s / self.gains.derivative_filter_s.max(1e-3)).exp();
+        let target = self.output * decay;
+        self.apply(target, dt_s)
+    }
+
+    fn apply(&mut self, raw: f32, dt_s: f32) -> f32 {
+        let g = self.gains;
+        let limited = raw.clamp(-g.output_limit, g.output_limit);
+        let max_step = g.rate_limit_per_s * dt_s;
+        self.output += (limited - self.output).clamp(-max_step, max_step);
+        self.output
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn gains() -> PidGains {
+        PidGains {
+            kp: 2.0,
+            ki: 0.5,
+            kd: 0.1,
+            derivative_filter_s: 0.1,
+            integral_limit: 1.0,
+            output_limit: 3.0,
+            rate_limit_per_s: 100.0,
+        }
+    }
+
+    const DT: f32 = 1.0 / 30.0;
+
+    #[test]
+    fn proportional_and_integral_by_hand() {
+        let mut pid = Pid::new(PidGains { kd: 0.0, ..gains() });
+        // e = 1: u = 2·1 + 0.5·(1·dt).
+        let u = pid.update(1.0, 0.0, DT);
+        assert!((u - (2.0 + 0.5 * DT)).abs() < 1e-5, "{u}");
+        let u = pid.update(1.0, 0.0, DT);
+        assert!((u - (2.0 + 0.5 * 2.0 * DT)).abs() < 1e-5, "{u}");
+    }
+
+    #[test]
+    fn no_derivative_kick_on_a_setpoint_step() {
+        let mut pid = Pid::new(PidGains { ki: 0.0, ..gains() });
+        pid.update(0.0, 0.0, DT);
+        let u = pid.update(1.0, 0.0, DT);
+        assert!((u - 2.0).abs() < 1e-5, "only the P term: {u}");
+        // A measurement step does produce a (filtered, bounded) derivative response.
+        let mut pid = Pid::new(PidGains { ki: 0.0, ..gains() });
+        pid.update(0.0, 0.0, DT);
+        let u = pid.update(0.0, 1.0, DT);
+        assert!(u < -2.0 && u > -4.0, "{u}");
+    }
+
+    #[test]
+    fn integrator_does_not_wind_up_in_saturation() {
+        let mut pid = Pid::new(PidGains { kd: 0.0, integral_limit: 100.0, ..gains() });
+        for _ in 0..30 * 60 {
+            assert!(pid.update(10.0, 0.0, DT) <= 3.0);
+        }
+        // Saturated by P alone for a minute: the integrator did not grow.
+        assert!(pid.integral_term().abs() < 0.1, "{}", pid.integral_term());
+        // So when the error reverses, the output follows at once.
+        let u = pid.update(-1.0, 0.0, DT);
+        assert!(u < 0.0, "{u}");
+    }
+
+    #[test]
+    fn integral_is_bounded_and_reset_clears_it() {
+        let mut pid = Pid::new(PidGains { kp: 0.0, kd: 0.0, output_limit: 10.0, ..gains() });
+        for _ in 0..30 * 60 {
+            pid.update(1.0, 0.0, DT);
+        }
+        assert!((pid.integral_term() - 1.0).abs() < 1e-4);
+        pid.reset();
+        assert_eq!(pid.integral_term(), 0.0);
+        assert_eq!(pid.output(), 0.0);
+    }
+
+    #[test]
+    fn rate_limit_and_coasting() {
+        let mut pid = Pid::new(PidGains { rate_limit_per_s: 3.0, ki: 0.0, kd: 0.0, ..gains() });
+        let u = pid.update(1.0, 0.0, DT);
+        assert!((u - 3.0 * DT).abs() < 1e-5, "rate-limited: {u}");
+        for _ in 0..60 {
+            pid.update(1.0, 0.0, DT);
+        }
+        assert!((pid.output() - 2.0).abs() < 1e-4);
+        // Lost for a frame: the output eases off instead of jumping to zero or holding forever.
+        let lost = pid.coast(DT);
+        assert!(lost < 2.0 && lost > 1.5, "{lost}");
+        for _ in 0..60 {
+            pid.coast(DT);
+        }
+        assert!(pid.output().abs() < 0.01);
+        // NaN measurements coast too.
+        assert!(pid.update(1.0, f32::NAN, DT).is_finite());
+    }
+}
