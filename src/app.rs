@@ -2,6 +2,7 @@
 use bevy::prelude::*;
 use bevy::state::app::StatesPlugin;
 use bevy::transform::TransformPlugin;
+use ehc_association::AssociationPlugin;
 use ehc_core::EhcCorePlugin;
 use ehc_flight::FlightEnvelopePlugin;
 use ehc_gps::GpsPlugin;
@@ -22,6 +23,7 @@ impl EhcAutonomyPlugins<'_> {
         let cfg = self.0;
         app.add_plugins(TagRadioPlugin::new(cfg.tag_radio.clone()))
             .add_plugins(GpsPlugin::new(cfg.gps.clone()))
+            .add_plugins(AssociationPlugin::new(cfg.association.clone()))
             .add_plugins(GroundBasePlugin(cfg.ground_base.clone()))
             .add_plugins(FlightEnvelopePlugin(cfg.flight.clone()))
             .add_plugins(ScriptedMissionPlugin(cfg.mission.clone()));

@@ -2,6 +2,7 @@
 //! overlaid by a scenario file (see `ehc_core::config` for the rules and error messages).
 use std::path::{Path, PathBuf};
 
+use ehc_association::AssociationConfig;
 use ehc_core::config::{ConfigError, Validate, Validator, load_layered};
 use ehc_core::{CoreConfig, world::WorldConfig};
 use ehc_flight::FlightEnvelope;
@@ -51,6 +52,8 @@ pub struct EhcConfig {
     pub gps: GpsConfig,
     /// `[ground_base]`.
     pub ground_base: GroundBaseConfig,
+    /// `[association]`.
+    pub association: AssociationConfig,
     /// `[flight]`.
     pub flight: FlightEnvelope,
     /// `[mission]`.
@@ -85,6 +88,7 @@ impl Validate for EhcConfig {
         v.section("tag_radio", &self.tag_radio);
         v.section("gps", &self.gps);
         v.section("ground_base", &self.ground_base);
+        v.section("association", &self.association);
         v.section("flight", &self.flight);
         v.section("mission", &self.mission);
         v.section("sim", &self.sim);

@@ -42,6 +42,24 @@ enum Command {
         #[arg(long, value_name = "N", default_value_t = 3)]
         repeat: u32,
     },
+    /// Track MOTChallenge detections (Kalman + association) and write MOTChallenge results.
+    Track {
+        /// Detections, MOTChallenge format (`frame,id,x,y,w,h,conf,...`, 1-based frames)
+        #[arg(long, value_name = "DET.txt")]
+        det: PathBuf,
+        /// The sequence's seqinfo.ini (frame rate, length)
+        #[arg(long, value_name = "seqinfo.ini")]
+        seqinfo: PathBuf,
+        /// Frames of the sequence, for the optical-flow pipeline (not available yet)
+        #[arg(long, value_name = "DIR")]
+        images: Option<PathBuf>,
+        /// Configuration to read `[association]` from [default: configs/default.toml]
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Result file to write (`frame,id,x,y,w,h,conf,-1,-1,-1`)
+        #[arg(long, value_name = "RESULT.txt")]
+        out: PathBuf,
+    },
     /// Print the elephant collar's power budget and battery life for a duty cycle.
     TagBudget {
         /// Configuration to read `[sim.tags]` from [default: configs/default.toml]
@@ -113,6 +131,29 @@ fn run(cli: Cli) -> Result<()> {
             for f in &output.files {
                 println!("wrote {}", f.display());
             }
+            Ok(())
+        }
+        Command::Track { det, seqinfo, images, config, out } => {
+            use ehc_association::mot;
+            if let Some(dir) = images {
+                anyhow::bail!(
+                    "--images {}: the optical-flow pipeline is not part of this build yet; run without --images for Kalman + association on the detections",
+                    dir.display()
+                );
+            }
+            let cfg = load(&config.unwrap_or_else(default_config_path), None)?;
+            let info = mot::read_seqinfo(&seqinfo)?;
+            let detections = mot::read_detections(&det)?;
+            let results = mot::track_sequence(&detections, &info, &cfg.association);
+            mot::write_results(&out, &results)?;
+            println!(
+                "{} frames, {} detections -> {} track boxes, {} tracks; wrote {}",
+                info.seq_length,
+                detections.len(),
+                results.len(),
+                results.iter().map(|r| r.id).collect::<std::collections::BTreeSet<_>>().len(),
+                out.display()
+            );
             Ok(())
         }
         Command::TagBudget { config, scenario, awake_hours, report_rate } => {

@@ -112,3 +112,57 @@ fn tag_budget_prints_the_papers_figures() {
     assert!(String::from_utf8_lossy(&busy.stdout).contains(": 55 days"));
     assert_clean_failure(&ehc(&["tag-budget", "--awake-hours", "30"]), &["--awake-hours"]);
 }
+
+fn mot15(seq: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/mot15").join(seq)
+}
+
+#[test]
+fn track_writes_motchallenge_results() {
+    let dir = common::temp_dir("cli-track");
+    let out = dir.join("TUD-Campus.txt");
+    let seq = mot15("TUD-Campus");
+    let o = ehc(&[
+        "track",
+        "--det",
+        seq.join("det/det.txt").to_str().unwrap(),
+        "--seqinfo",
+        seq.join("seqinfo.ini").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let rows: Vec<Vec<f64>> =
+        text.lines().map(|l| l.split(',').map(|f| f.parse::<f64>().unwrap()).collect()).collect();
+    assert!(rows.len() > 100, "{} rows", rows.len());
+    for r in &rows {
+        assert_eq!(r.len(), 10);
+        assert!((1.0..=71.0).contains(&r[0]), "frame {}", r[0]);
+        assert!(r[1] >= 1.0 && r[4] > 0.0 && r[5] > 0.0);
+        assert_eq!(&r[7..], &[-1.0, -1.0, -1.0]);
+    }
+    // Confirmation takes three hits: nothing in frames 1 and 2.
+    assert!(rows.iter().all(|r| r[0] >= 3.0));
+}
+
+#[test]
+fn track_errors_name_the_file() {
+    let dir = common::temp_dir("cli-track-bad");
+    let bad = dir.join("det.txt");
+    std::fs::write(&bad, "1,-1,10,10,5,5,0.9,-1,-1,-1\n2,-1,ten,10,5,5,0.9,-1,-1,-1\n").unwrap();
+    let seq = mot15("TUD-Campus");
+    let seqinfo = seq.join("seqinfo.ini");
+    let o = ehc(&[
+        "track",
+        "--det",
+        bad.to_str().unwrap(),
+        "--seqinfo",
+        seqinfo.to_str().unwrap(),
+        "--out",
+        "/tmp/x",
+    ]);
+    assert_clean_failure(&o, &["det.txt", ":2"]);
+    let o = ehc(&["track", "--det", "nope.txt", "--seqinfo", seqinfo.to_str().unwrap(), "--out", "/tmp/x"]);
+    assert_clean_failure(&o, &["nope.txt"]);
+}

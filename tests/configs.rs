@@ -25,3 +25,10 @@ fn the_base_configuration_alone_is_valid() {
     assert_eq!(cfg.sim.battery.capacity_mah, 12000.0);
     assert!(cfg.sim.herds.is_empty());
 }
+
+#[test]
+fn association_defaults_in_the_file_are_the_evaluated_ones() {
+    // The MOT15 figures in the README were measured with `AssociationConfig::default()`.
+    let cfg = load(&default_config_path(), None).unwrap();
+    assert_eq!(cfg.association, ehc_association::AssociationConfig::default());
+}

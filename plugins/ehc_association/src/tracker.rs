@@ -1,0 +1,491 @@
+//! The multi-object tracker: corner Kalman filters, gated Hungarian matching, track lifecycle.
+//!
+//! One [`Tracker::step`] per camera frame:
+//! 1. every track is moved into the current image (camera-motion compensation, when a background
+//!    homography is given) and predicted Δt ahead;
+//! 2. detections that are not finite, have no area, or score below `min_detection_score` are
+//!    dropped; the rest are *strong* (score ≥ `min_birth_score`) or *weak*;
+//! 3. the Hungarian method ([`HungarianSolver`]) matches tracks to strong detections on the cost
+//!    below, taking the assignment with the most allowed pairs and, among those, the least total
+//!    cost; then, the same way, the tracks still unmatched to the weak detections. This two-stage
+//!    use of low-score detections is ByteTrack's (Zhang et al. 2022): a weak detection can keep
+//!    an occluded or blurred object's track alive but, being often a false positive, never starts
+//!    one;
+//! 4. matched tracks are updated; a tentative track is confirmed at its `confirm_hits`-th match;
+//!    a tentative track that misses is deleted, a confirmed one after `max_age_frames` misses in a
+//!    row;
+//! 5. every unmatched strong detection starts a new tentative track with a new id (ids count up
+//!    from 1 and are never reused).
+//!
+//! # Cost function
+//! For track `i` projected into measurement space (`ẑᵢ`, `Sᵢ = H·Pᵢ·Hᵀ + Rᵢ`) and detection `j`
+//! with corners `zⱼ`:
+//! ```text
+//! d²ᵢⱼ = (zⱼ − ẑᵢ)ᵀ · Sᵢ⁻¹ · (zⱼ − ẑᵢ)                      squared Mahalanobis distance
+//! costᵢⱼ = d²ᵢⱼ        if  class_idᵢ = class_idⱼ,  d²ᵢⱼ ≤ gate_mahalanobis_sq  and
+//!                          IoU(box(ẑᵢ), box(zⱼ)) ≥ gate_min_iou
+//!        = forbidden   otherwise
+//! ```
+//! `d²` is χ²-distributed with 4 degrees of freedom when the track and detection are the same
+//! object, so the default gate 9.4877 keeps 95% of true pairs (DeepSORT's gate). The IoU gate
+//! (SORT's 0.3) rejects pairs the Mahalanobis gate lets through when a coasting track's covariance
+//! has grown large. Among allowed pairs, the least total `d²` is the most likely joint assignment
+//! under the filter's Gaussian model (up to the `ln|S|` terms, which do not depend on which
+//! detection a matched track gets).
+use ehc_core::messages::{BoxSource, Detection, Track};
+use nalgebra::Matrix3;
+
+use crate::assignment::HungarianSolver;
+use crate::config::AssociationConfig;
+use crate::kalman::{CornerKalman, CornerNoise, CornerProjection, Corners, box_to_corners};
+
+/// One live track's filter and bookkeeping.
+#[derive(Debug, Clone)]
+struct TrackSlot {
+    id: u64,
+    filter: CornerKalman,
+    class_id: u16,
+    age_frames: u32,
+    hits: u32,
+    frames_since_detection: u32,
+    confirmed: bool,
+    source: BoxSource,
+    last_detection_score: f32,
+}
+
+impl TrackSlot {
+    fn to_track(&self) -> Track {
+        let v = self.filter.corner_variance_px2();
+        Track {
+            id: self.id,
+            bbox: self.filter.pixel_box(),
+            class_id: self.class_id,
+            age_frames: self.age_frames,
+            frames_since_detection: self.frames_since_detection,
+            confirmed: self.confirmed,
+            source: self.source,
+            corner_variance: v.map(|x| x as f32),
+        }
+    }
+}
+
+/// What one [`Tracker::step`] did.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct StepStats {
+    /// Detections given.
+    pub detections: usize,
+    /// Detections dropped: non-finite, zero area or below `min_detection_score`.
+    pub detections_dropped: usize,
+    /// Track/detection pairs matched, strong and weak detections together.
+    pub matched: usize,
+    /// Of those, pairs with a weak detection (second stage).
+    pub matched_weak: usize,
+    /// New tentative tracks.
+    pub born: usize,
+    /// Tracks deleted.
+    pub deleted: usize,
+    /// Live tracks after the step.
+    pub live: usize,
+}
+
+/// One usable detection of the current frame.
+#[derive(Debug, Clone, Copy)]
+struct UsableDetection {
+    /// Index into the frame's detections.
+    index: usize,
+    corners: Corners,
+    strong: bool,
+    matched: bool,
+}
+
+/// A multi-object tracker (see the module docs). Plain Rust: usable without Bevy.
+///
+/// Once its buffers have grown to the largest frame seen, a step allocates nothing.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    config: AssociationConfig,
+    noise: CornerNoise,
+    tracks: Vec<TrackSlot>,
+    next_id: u64,
+    // Per-step scratch, kept to avoid allocating every frame.
+    usable: Vec<UsableDetection>,
+    projections: Vec<Option<CornerProjection>>,
+    track_matched: Vec<bool>,
+    stage_tracks: Vec<usize>,
+    stage_detections: Vec<usize>,
+    costs: Vec<f64>,
+    solver: HungarianSolver,
+}
+
+/// Whether `d` can be used at all: finite box with positive area and a score ≥ `min_score`.
+fn is_usable(d: &Detection, min_score: f32) -> bool {
+    let b = &d.bbox;
+    let finite = [b.x_min, b.y_min, b.x_max, b.y_max].iter().all(|v| v.is_finite());
+    finite && b.x_max > b.x_min && b.y_max > b.y_min && d.score >= min_score
+}
+
+impl Tracker {
+    /// A tracker with no tracks; the first id it hands out is 1.
+    pub fn new(config: AssociationConfig) -> Self {
+        Self {
+            noise: config.corner_noise(),
+            config,
+            tracks: Vec::new(),
+            next_id: 1,
+            usable: Vec::new(),
+            projections: Vec::new(),
+            track_matched: Vec::new(),
+            stage_tracks: Vec::new(),
+            stage_detections: Vec::new(),
+            costs: Vec::new(),
+            solver: HungarianSolver::new(),
+        }
+    }
+
+    /// The parameters in use.
+    pub fn config(&self) -> &AssociationConfig {
+        &self.config
+    }
+
+    /// The id the next new track will get.
+    pub fn next_id(&self) -> u64 {
+        self.next_id
+    }
+
+    /// Number of live tracks (tentative and confirmed).
+    pub fn len(&self) -> usize {
+        self.tracks.len()
+    }
+
+    /// Whether there are no live tracks.
+    pub fn is_empty(&self) -> bool {
+        self.tracks.is_empty()
+    }
+
+    /// Live tracks (tentative and confirmed) after the last step, oldest first.
+    pub fn tracks(&self) -> impl Iterator<Item = Track> + '_ {
+        self.tracks.iter().map(TrackSlot::to_track)
+    }
+
+    /// Live tracks with the score of the detection last matched to each.
+    pub fn tracks_with_scores(&self) -> impl Iterator<Item = (Track, f32)> + '_ {
+        self.tracks.iter().map(|t| (t.to_track(), t.last_detection_score))
+    }
+
+    /// Advance by one frame taken `dt_s` seconds after the previous one, with that frame's
+    /// `detections` and, if known, the background homography `camera_motion` mapping the previous
+    /// frame's pixels to this frame's. Never panics on bad input: unusable detections are dropped
+    /// and counted, a non-positive or non-finite `dt_s` is taken as zero.
+    pub fn step(
+        &mut self,
+        dt_s: f64,
+        detections: &[Detection],
+        camera_motion: Option<&Matrix3<f64>>,
+    ) -> StepStats {
+        let mut stats = StepStats { detections: detections.len(), ..StepStats::default() };
+
+        for t in &mut self.tracks {
+            if let Some(h) = camera_motion {
+                t.filter.warp_by_homography(h);
+            }
+            t.filter.predict(dt_s, &self.noise);
+            t.age_frames = t.age_frames.saturating_add(1);
+            t.frames_since_detection = t.frames_since_detection.saturating_add(1);
+            t.source = BoxSource::Prediction;
+        }
+        self.projections.clear();
+        self.projections.extend(self.tracks.iter().map(|t| t.filter.project(&self.noise)));
+        self.track_matched.clear();
+        self.track_matched.resize(self.tracks.len(), false);
+
+        self.usable.clear();
+        for (index, d) in detections.iter().enumerate() {
+            if is_usable(d, self.config.min_detection_score) {
+                self.usable.push(UsableDetection {
+                    index,
+                    corners: box_to_corners(&d.bbox),
+                    strong: d.score >= self.config.min_birth_score,
+                    matched: false,
+                });
+            }
+        }
+        stats.detections_dropped = detections.len() - self.usable.len();
+
+        stats.matched = self.match_stage(detections, true);
+        stats.matched_weak = self.match_stage(detections, false);
+        stats.matched += stats.matched_weak;
+
+        let before = self.tracks.len();
+        let max_age = self.config.max_age_frames;
+        self.tracks.retain(|t| {
+            t.frames_since_detection == 0 || (t.confirmed && t.frames_since_detection <= max_age)
+        });
+        stats.deleted = before - self.tracks.len();
+
+        for u in self.usable.iter().filter(|u| u.strong && !u.matched) {
+            let det = &detections[u.index];
+            self.tracks.push(TrackSlot {
+                id: self.next_id,
+                filter: CornerKalman::new(&u.corners, &self.noise),
+                class_id: det.class_id,
+                age_frames: 0,
+                hits: 1,
+                frames_since_detection: 0,
+                confirmed: self.config.confirm_hits <= 1,
+                source: BoxSource::Detection,
+                last_detection_score: det.score,
+            });
+            self.next_id += 1;
+            stats.born += 1;
+        }
+        stats.live = self.tracks.len();
+        stats
+    }
+
+    /// Match the still unmatched tracks to the unmatched strong (`strong`) or weak detections;
+    /// update the matched tracks. Returns the number of pairs matched.
+    fn match_stage(&mut self, detections: &[Detection], strong: bool) -> usize {
+        self.stage_tracks.clear();
+        self.stage_tracks.extend(
+            (0..self.tracks.len()).filter(|&i| !self.track_matched[i] && self.projections[i].is_some()),
+        );
+        self.stage_detections.clear();
+        self.stage_detections.extend(
+            (0..self.usable.len()).filter(|&j| self.usable[j].strong == strong && !self.usable[j].matched),
+        );
+        let (rows, cols) = (self.stage_tracks.len(), self.stage_detections.len());
+        if rows == 0 || cols == 0 {
+            return 0;
+        }
+        self.costs.clear();
+        self.costs.resize(rows * cols, f64::INFINITY);
+        for (r, &i) in self.stage_tracks.iter().enumerate() {
+            let (track, Some(projection)) = (&self.tracks[i], &self.projections[i]) else { continue };
+            let predicted_box = projection.pixel_box();
+            for (c, &j) in self.stage_detections.iter().enumerate() {
+                let u = &self.usable[j];
+                let det = &detections[u.index];
+                if det.class_id != track.class_id || predicted_box.iou(&det.bbox) < self.config.gate_min_iou {
+                    continue;
+                }
+                let d2 = projection.mahalanobis_sq(&u.corners);
+                if d2 <= self.config.gate_mahalanobis_sq {
+                    self.costs[r * cols + c] = d2;
+                }
+            }
+        }
+        let mut matched = 0;
+        let assignment = self.solver.solve(&self.costs, rows, cols);
+        for (r, c) in assignment.iter().enumerate() {
+            let Some(c) = *c else { continue };
+            let (i, j) = (self.stage_tracks[r], self.stage_detections[c]);
+            let (Some(projection), u) = (self.projections[i].as_ref(), &mut self.usable[j]) else { continue };
+            let track = &mut self.tracks[i];
+            if !track.filter.update(&u.corners, projection) {
+                continue;
+            }
+            u.matched = true;
+            self.track_matched[i] = true;
+            track.hits = track.hits.saturating_add(1);
+            track.frames_since_detection = 0;
+            track.source = BoxSource::Detection;
+            track.last_detection_score = detections[u.index].score;
+            track.confirmed |= track.hits >= self.config.confirm_hits;
+            matched += 1;
+        }
+        matched
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ehc_core::messages::PixelBox;
+
+    fn det(x: f32, y: f32, w: f32, h: f32) -> Detection {
+        Detection {
+            bbox: PixelBox { x_min: x, y_min: y, x_max: x + w, y_max: y + h },
+            class_id: 21,
+            score: 0.9,
+        }
+    }
+
+    fn config() -> AssociationConfig {
+        AssociationConfig {
+            confirm_hits: 3,
+            max_age_frames: 2,
+            min_detection_score: 0.1,
+            min_birth_score: 0.5,
+            ..AssociationConfig::default()
+        }
+    }
+
+    const DT_S: f64 = 1.0 / 30.0;
+
+    #[test]
+    fn a_steady_object_is_confirmed_at_the_third_hit_and_keeps_its_id() {
+        let mut tracker = Tracker::new(config());
+        for frame in 0..10 {
+            let stats = tracker.step(DT_S, &[det(100.0 + frame as f32, 50.0, 40.0, 80.0)], None);
+            let tracks: Vec<Track> = tracker.tracks().collect();
+            assert_eq!(tracks.len(), 1, "frame {frame}: {stats:?}");
+            let t = &tracks[0];
+            assert_eq!(t.id, 1);
+            assert_eq!(t.confirmed, frame >= 2, "frame {frame}");
+            assert_eq!(t.age_frames, frame);
+            assert_eq!(t.frames_since_detection, 0);
+            assert_eq!(t.source, BoxSource::Detection);
+            assert!((t.bbox.x_min - (100.0 + frame as f32)).abs() < 2.0, "{:?}", t.bbox);
+            assert!(t.corner_variance.iter().all(|v| *v > 0.0 && v.is_finite()));
+        }
+    }
+
+    #[test]
+    fn coasting_confirmed_track_is_deleted_after_max_age_and_its_id_is_not_reused() {
+        let mut tracker = Tracker::new(config());
+        for _ in 0..4 {
+            tracker.step(DT_S, &[det(100.0, 50.0, 40.0, 80.0)], None);
+        }
+        // Two empty frames: still alive, predicted.
+        for missed in 1..=2 {
+            tracker.step(DT_S, &[], None);
+            let t: Vec<Track> = tracker.tracks().collect();
+            assert_eq!(t.len(), 1);
+            assert_eq!(t[0].frames_since_detection, missed);
+            assert_eq!(t[0].source, BoxSource::Prediction);
+        }
+        let stats = tracker.step(DT_S, &[], None);
+        assert_eq!(stats.deleted, 1);
+        assert!(tracker.is_empty());
+        // The same object again: a new id.
+        tracker.step(DT_S, &[det(100.0, 50.0, 40.0, 80.0)], None);
+        assert_eq!(tracker.tracks().map(|t| t.id).collect::<Vec<_>>(), [2]);
+    }
+
+    #[test]
+    fn tentative_track_dies_at_its_first_miss() {
+        let mut tracker = Tracker::new(config());
+        tracker.step(DT_S, &[det(100.0, 50.0, 40.0, 80.0)], None);
+        tracker.step(DT_S, &[det(100.0, 50.0, 40.0, 80.0)], None);
+        let stats = tracker.step(DT_S, &[], None);
+        assert_eq!(stats.deleted, 1);
+        assert!(tracker.is_empty());
+    }
+
+    #[test]
+    fn ids_are_never_reused_under_churn() {
+        let mut tracker = Tracker::new(AssociationConfig { confirm_hits: 1, max_age_frames: 1, ..config() });
+        let mut seen = std::collections::HashSet::new();
+        let mut last_max = 0;
+        for frame in 0..300u32 {
+            // Objects appear and vanish; jumps force new tracks.
+            let n = (frame * 7 % 5) as usize;
+            let dets: Vec<Detection> =
+                (0..n).map(|k| det(((frame * 37 + k as u32 * 101) % 600) as f32, 10.0, 30.0, 60.0)).collect();
+            tracker.step(DT_S, &dets, None);
+            for t in tracker.tracks() {
+                if t.age_frames == 0 {
+                    assert!(seen.insert(t.id), "id {} handed out twice", t.id);
+                    assert!(t.id > last_max, "ids must increase");
+                    last_max = t.id;
+                }
+            }
+        }
+        assert_eq!(seen.len() as u64, tracker.next_id() - 1);
+        assert!(seen.len() > 100, "the scenario should create many tracks, made {}", seen.len());
+    }
+
+    #[test]
+    fn crossing_objects_keep_their_ids() {
+        // Two objects moving towards each other in x at different heights; gating and
+        // assignment must keep each id on its own object.
+        let mut tracker = Tracker::new(config());
+        for frame in 0..40 {
+            let f = frame as f32;
+            let a = det(100.0 + 5.0 * f, 100.0, 40.0, 80.0);
+            let b = det(300.0 - 5.0 * f, 160.0, 40.0, 80.0);
+            tracker.step(DT_S, &[a, b], None);
+        }
+        let mut tracks: Vec<Track> = tracker.tracks().collect();
+        tracks.sort_by_key(|t| t.id);
+        assert_eq!(tracks.iter().map(|t| t.id).collect::<Vec<_>>(), [1, 2]);
+        assert!((tracks[0].bbox.x_min - 295.0).abs() < 3.0, "{:?}", tracks[0].bbox);
+        assert!((tracks[1].bbox.x_min - 105.0).abs() < 3.0, "{:?}", tracks[1].bbox);
+    }
+
+    #[test]
+    fn weak_detections_extend_tracks_but_never_start_one() {
+        let mut tracker =
+            Tracker::new(AssociationConfig { min_detection_score: 0.3, min_birth_score: 0.7, ..config() });
+        let weak = |x: f32| Detection { score: 0.5, ..det(x, 50.0, 40.0, 80.0) };
+        // A weak detection alone starts nothing.
+        let stats = tracker.step(DT_S, &[weak(100.0)], None);
+        assert_eq!((stats.born, stats.live), (0, 0));
+        // A strong one starts a track, which weak ones then keep (and confirm).
+        tracker.step(DT_S, &[det(100.0, 50.0, 40.0, 80.0)], None);
+        for _ in 0..3 {
+            let stats = tracker.step(DT_S, &[weak(100.0)], None);
+            assert_eq!((stats.matched, stats.matched_weak, stats.born), (1, 1, 0));
+        }
+        let t: Vec<Track> = tracker.tracks().collect();
+        assert_eq!((t.len(), t[0].id, t[0].confirmed), (1, 1, true));
+        // Strong detections are matched first: with a strong and a weak candidate at the same
+        // place, the strong one is taken and the weak one is left over (and starts nothing).
+        let stats = tracker.step(DT_S, &[weak(101.0), det(100.0, 50.0, 40.0, 80.0)], None);
+        assert_eq!((stats.matched, stats.matched_weak, stats.born), (1, 0, 0));
+        assert_eq!(tracker.tracks_with_scores().map(|(_, s)| s).collect::<Vec<_>>(), [0.9]);
+        // Below min_detection_score: dropped.
+        let stats = tracker.step(DT_S, &[Detection { score: 0.2, ..weak(100.0) }], None);
+        assert_eq!((stats.detections_dropped, stats.matched), (1, 0));
+    }
+
+    #[test]
+    fn different_classes_are_never_matched() {
+        let mut tracker = Tracker::new(config());
+        tracker.step(DT_S, &[det(100.0, 50.0, 40.0, 80.0)], None);
+        let other = Detection { class_id: 1, ..det(100.0, 50.0, 40.0, 80.0) };
+        let stats = tracker.step(DT_S, &[other], None);
+        assert_eq!((stats.matched, stats.born, stats.deleted), (0, 1, 1));
+    }
+
+    #[test]
+    fn degenerate_inputs_never_panic_and_are_dropped() {
+        let mut tracker = Tracker::new(config());
+        assert_eq!(tracker.step(DT_S, &[], None), StepStats::default());
+        let nan = PixelBox { x_min: f32::NAN, y_min: 0.0, x_max: 10.0, y_max: 10.0 };
+        let inf = PixelBox { x_max: f32::INFINITY, ..PixelBox::default() };
+        let zero = PixelBox { x_min: 5.0, y_min: 5.0, x_max: 5.0, y_max: 9.0 };
+        let inverted = PixelBox { x_min: 10.0, y_min: 10.0, x_max: 0.0, y_max: 0.0 };
+        let bad: Vec<Detection> = [nan, inf, zero, inverted]
+            .into_iter()
+            .map(|bbox| Detection { bbox, class_id: 21, score: 0.9 })
+            .chain([Detection { score: f32::NAN, ..det(1.0, 1.0, 5.0, 5.0) }])
+            .collect();
+        let stats = tracker.step(DT_S, &bad, None);
+        assert_eq!((stats.detections_dropped, stats.born), (5, 0));
+        // Good and bad together, odd time steps, a degenerate homography.
+        tracker.step(f64::NAN, &[det(1.0, 1.0, 5.0, 5.0)], Some(&Matrix3::zeros()));
+        tracker.step(-1.0, &[det(1.0, 1.0, 5.0, 5.0)], None);
+        let stats = tracker.step(1e9, &[det(1.0, 1.0, 0.001, 0.001)], Some(&Matrix3::from_element(f64::NAN)));
+        assert_eq!(stats.detections_dropped, 0);
+        for t in tracker.tracks() {
+            assert!(t.corner_variance.iter().all(|v| !v.is_nan()), "{t:?}");
+        }
+    }
+
+    #[test]
+    fn camera_motion_keeps_the_match_when_the_whole_image_shifts() {
+        // The camera pans 60 px between frames: without compensation the prediction misses (IoU
+        // 0); with the homography the track follows.
+        let shift = Matrix3::new(1.0, 0.0, 60.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        for (h, expect_same_id) in [(None, false), (Some(&shift), true)] {
+            let mut tracker = Tracker::new(config());
+            for frame in 0..5 {
+                let x = 100.0 + 60.0 * frame as f32;
+                tracker.step(DT_S, &[det(x, 50.0, 40.0, 80.0)], if frame == 0 { None } else { h });
+            }
+            let ids: Vec<u64> = tracker.tracks().map(|t| t.id).collect();
+            assert_eq!(ids == [1], expect_same_id, "{ids:?}");
+        }
+    }
+}
