@@ -7,7 +7,7 @@ run: setup
 	cargo run --release --locked -- sim
 
 test: setup
-	cargo test --workspace --locked
+	cargo test --workspace --locked --no-fail-fast
 
 setup:
 	@scripts/setup.sh
