@@ -501,12 +501,11 @@ mod tests {
         assert_eq!(read_master(&mut master, wire.len()), wire);
     }
 
-    #[test]
-    fn app_over_a_pty_decodes_tag_reports_and_transmits_frames() {
-        let (mut master, path, _slave) = pty();
+    /// An app with the radio plugin (tag 4 keyed) and the serial backend on `path`, started.
+    fn serial_app(path: &str) -> (App, TagRadioConfig) {
         let radio = TagRadioConfig {
             keys: vec![TagKeyConfig { tag_id: 4, key_hex: "01".repeat(32) }],
-            serial: config(&path),
+            serial: config(path),
             ..TagRadioConfig::default()
         };
         let mut app = App::new();
@@ -517,6 +516,13 @@ mod tests {
             SerialXbeePlugin::open(&radio.serial, radio.api_mode).unwrap(),
         ));
         app.update();
+        (app, radio)
+    }
+
+    #[test]
+    fn app_over_a_pty_decodes_tag_reports_and_transmits_frames() {
+        let (mut master, path, _slave) = pty();
+        let (mut app, radio) = serial_app(&path);
         // The tag's XBee hands its packet to ours; ours emits a Receive Packet on the UART.
         let rx = XbeeFrame::ReceivePacket(ReceivePacket {
             src_addr64: 0x0013_A200_4152_7D11,
@@ -563,19 +569,7 @@ mod tests {
     fn frames_written_in_random_chunks_over_a_pty_all_decode() {
         use rand::{Rng, SeedableRng};
         let (mut master, path, _slave) = pty();
-        let radio = TagRadioConfig {
-            keys: vec![TagKeyConfig { tag_id: 4, key_hex: "01".repeat(32) }],
-            serial: config(&path),
-            ..TagRadioConfig::default()
-        };
-        let mut app = App::new();
-        app.add_plugins((
-            MinimalPlugins,
-            EhcCorePlugin::simulated(30.0, 1),
-            TagRadioPlugin::new(radio.clone()),
-            SerialXbeePlugin::open(&radio.serial, radio.api_mode).unwrap(),
-        ));
-        app.update();
+        let (mut app, radio) = serial_app(&path);
         // 40 frames, back to back, cut at random points and written with pauses between chunks.
         let mut stream = Vec::new();
         for seq in 1..=40u32 {
