@@ -121,7 +121,7 @@ impl Plugin for SimPlugin {
             })
             .add_systems(
                 Startup,
-                (world::spawn_static_world, drone::spawn_drone, elephants::spawn_elephants, set_gravity),
+                (world::spawn_static_world, drone::spawn_drone, elephants::spawn_elephants, configure_rapier),
             )
             .configure_sets(FixedUpdate, SimSystems::PublishSensors.in_set(EhcPhase::Sense))
             .configure_sets(
@@ -139,9 +139,20 @@ impl Plugin for SimPlugin {
     }
 }
 
-/// ENU world: gravity along −z.
-fn set_gravity(mut configs: Query<&mut RapierConfiguration>) {
+/// Solver iterations per step. The world has few contacts (the drone on its pad, elephants
+/// brushing each other), so two iterations instead of rapier's four lose nothing measurable and
+/// save about a tenth of a step.
+const SOLVER_ITERATIONS: usize = 2;
+
+/// ENU world: gravity along −z; the solver's iteration count.
+fn configure_rapier(
+    mut configs: Query<&mut RapierConfiguration>,
+    mut contexts: Query<&mut bevy_rapier3d::plugin::context::RapierContextSimulation>,
+) {
     for mut c in &mut configs {
         c.gravity = Vec3::new(0.0, 0.0, -inner_loop::GRAVITY_M_S2);
+    }
+    for mut c in &mut contexts {
+        c.integration_parameters.num_solver_iterations = SOLVER_ITERATIONS;
     }
 }
