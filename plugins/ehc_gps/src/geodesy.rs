@@ -127,6 +127,15 @@ impl EnuFrame {
         Self::new((*origin).into())
     }
 
+    /// The frame at `origin`, computed once and reused while the origin stays the same (for
+    /// systems that run every control step; keep one in a `Local`).
+    pub fn cached<'a>(cache: &'a mut Option<(GeoOrigin, EnuFrame)>, origin: &GeoOrigin) -> &'a EnuFrame {
+        if cache.as_ref().is_none_or(|(o, _)| o != origin) {
+            *cache = Some((*origin, Self::at_origin(origin)));
+        }
+        &cache.as_ref().expect("filled above").1
+    }
+
     /// The origin.
     pub fn origin(&self) -> Geodetic {
         self.origin

@@ -1,7 +1,7 @@
 //! The Bevy side: `NmeaSentence` in, `GpsFix` out, counters in [`GpsStats`].
 use bevy::prelude::*;
 use ehc_core::messages::{FixQuality, GpsFix, GpsSource, NmeaSentence, StampS};
-use ehc_core::world::WorldConfig;
+use ehc_core::world::{GeoOrigin, WorldConfig};
 use ehc_core::{EhcPhase, Validate, Validator};
 use serde::Deserialize;
 
@@ -194,8 +194,9 @@ fn decode_nmea(
     mut stats: ResMut<GpsStats>,
     config: Res<GpsConfig>,
     world: Option<Res<WorldConfig>>,
+    mut frame: Local<Option<(GeoOrigin, EnuFrame)>>,
 ) {
-    let enu = world.map(|w| EnuFrame::at_origin(&w.base));
+    let enu = world.map(|w| *EnuFrame::cached(&mut frame, &w.base));
     for sentence in sentences.read() {
         stats.sentences += 1;
         match parse_sentence(&sentence.text) {

@@ -53,6 +53,7 @@ fn emit_gga(
     world: Res<ehc_core::world::WorldConfig>,
     step: Res<ControlStep>,
     mut out: MessageWriter<NmeaSentence>,
+    mut frame_cache: Local<Option<(ehc_core::world::GeoOrigin, EnuFrame)>>,
 ) {
     let now = step.elapsed_s();
     if truth.steps == 0 || now < gps.next_s {
@@ -61,10 +62,10 @@ fn emit_gga(
     let gps = &mut *gps;
     gps.next_s += gps.period_s;
     let measured = gps.receiver.measure(truth.drone.position_m, now, &mut gps.rng);
-    let frame = EnuFrame::at_origin(&world.base);
+    let frame = EnuFrame::cached(&mut frame_cache, &world.base);
     let text = gga_sentence(
         measured,
-        &frame,
+        frame,
         gps.start_unix_s as f64 + now,
         gps.receiver.hdop(),
         gps.receiver.satellites(),

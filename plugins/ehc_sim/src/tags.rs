@@ -96,6 +96,7 @@ fn run_collars(
     world: Res<ehc_core::world::WorldConfig>,
     step: Res<ControlStep>,
     mut out: MessageWriter<RadioBytes>,
+    mut frame_cache: Local<Option<(ehc_core::world::GeoOrigin, EnuFrame)>>,
 ) {
     let now = step.elapsed_s();
     let tags = &mut *tags;
@@ -123,7 +124,7 @@ fn run_collars(
                 .collect(),
         );
     }
-    let frame = EnuFrame::at_origin(&world.base);
+    let frame = EnuFrame::cached(&mut frame_cache, &world.base);
     let collars = tags.collars.as_mut().expect("created above");
     for collar in collars.iter_mut() {
         let Some(e) = truth.elephants.iter().find(|e| e.id == collar.elephant_id) else { continue };
@@ -137,7 +138,7 @@ fn run_collars(
         };
         let key =
             tags.keys.iter().find(|(id, _)| *id == collar.tag_id).map_or(&tags.unprovisioned_key, |(_, k)| k);
-        let payload = payload_of(collar.tag_id, &report, &frame, tags.start_unix_s);
+        let payload = payload_of(collar.tag_id, &report, frame, tags.start_unix_s);
         let packet = XbeeFrame::ReceivePacket(ReceivePacket {
             src_addr64: DIGI_OUI_ADDR64 | u64::from(collar.tag_id),
             src_addr16: 0xFFFE,

@@ -4,7 +4,7 @@ use std::collections::HashSet;
 use bevy::prelude::*;
 use ehc_core::messages::FixQuality;
 use ehc_core::messages::{GpsFix, GpsSource, RadioBytes, StampS, TagReport};
-use ehc_core::world::WorldConfig;
+use ehc_core::world::{GeoOrigin, WorldConfig};
 use ehc_core::{EhcPhase, Validate, Validator};
 use ehc_gps::{EnuFrame, Geodetic};
 use serde::Deserialize;
@@ -239,8 +239,9 @@ fn receive_tag_reports(
     world: Option<Res<WorldConfig>>,
     mut reports: MessageWriter<TagReport>,
     mut scratch: Local<Vec<TagReport>>,
+    mut frame: Local<Option<(GeoOrigin, EnuFrame)>>,
 ) {
-    let enu = world.map(|w| EnuFrame::at_origin(&w.base));
+    let enu = world.map(|w| *EnuFrame::cached(&mut frame, &w.base));
     for chunk in bytes.read() {
         receiver.receive(&chunk.bytes, chunk.stamp_s, enu.as_ref(), &mut scratch);
     }

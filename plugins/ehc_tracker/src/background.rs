@@ -64,14 +64,9 @@ pub fn fit_homography(
     let h = calib3d::find_homography(from, to, inliers, calib3d::RANSAC, cfg.background_ransac_threshold_px)
         .map_err(|_| SkipReason::FitFailed)?;
     let homography = read_homography(&h).ok_or(SkipReason::FitFailed)?;
-    let inlier_count = inliers.iter().filter(|&v| v != 0).count() as u32;
-    let quality = FitQuality {
-        points_sampled,
-        points_tracked: tracked,
-        inliers: inlier_count,
-        inlier_ratio: inlier_count as f32 / tracked as f32,
-    };
-    if inlier_count < cfg.background_min_inliers || quality.inlier_ratio < cfg.background_min_inlier_ratio {
+    let quality = FitQuality::from_mask(points_sampled, tracked, inliers.iter());
+    if quality.inliers < cfg.background_min_inliers || quality.inlier_ratio < cfg.background_min_inlier_ratio
+    {
         return Err(SkipReason::FitFailed);
     }
     check_homography(&homography, width, height, cfg.background_max_scale_change)?;

@@ -121,14 +121,8 @@ pub fn fit_box(
     )
     .map_err(|_| SkipReason::FitFailed)?;
     let affine = read_affine(&m).ok_or(SkipReason::FitFailed)?;
-    let inlier_count = inliers.iter().filter(|&v| v != 0).count() as u32;
-    let quality = FitQuality {
-        points_sampled,
-        points_tracked: tracked,
-        inliers: inlier_count,
-        inlier_ratio: inlier_count as f32 / tracked as f32,
-    };
-    if inlier_count < cfg.box_min_inliers || quality.inlier_ratio < cfg.box_min_inlier_ratio {
+    let quality = FitQuality::from_mask(points_sampled, tracked, inliers.iter());
+    if quality.inliers < cfg.box_min_inliers || quality.inlier_ratio < cfg.box_min_inlier_ratio {
         return Err(SkipReason::FitFailed);
     }
     let moved = move_box(track_id, bbox, affine, quality, cfg)?;

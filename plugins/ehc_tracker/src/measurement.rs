@@ -15,6 +15,14 @@ pub struct FitQuality {
     pub inlier_ratio: f32,
 }
 
+impl FitQuality {
+    /// The quality of a fit given `points_tracked` points and RANSAC's inlier `mask` over them.
+    pub fn from_mask(points_sampled: u32, points_tracked: u32, mask: impl IntoIterator<Item = u8>) -> Self {
+        let inliers = mask.into_iter().filter(|&v| v != 0).count() as u32;
+        Self { points_sampled, points_tracked, inliers, inlier_ratio: inliers as f32 / points_tracked as f32 }
+    }
+}
+
 /// A track's box moved by optical flow from the previous frame into this one.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoxMeasurement {
