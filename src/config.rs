@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use ehc_association::AssociationConfig;
 use ehc_core::config::{ConfigError, Validate, Validator, load_layered};
 use ehc_core::{CoreConfig, world::WorldConfig};
+use ehc_detector::DetectorConfig;
 use ehc_flight::FlightEnvelope;
 use ehc_gps::GpsConfig;
 use ehc_mission::{GroundBaseConfig, MissionConfig};
@@ -52,6 +53,8 @@ pub struct EhcConfig {
     pub gps: GpsConfig,
     /// `[ground_base]`.
     pub ground_base: GroundBaseConfig,
+    /// `[detector]`.
+    pub detector: DetectorConfig,
     /// `[association]`.
     pub association: AssociationConfig,
     /// `[flight]`.
@@ -88,6 +91,7 @@ impl Validate for EhcConfig {
         v.section("tag_radio", &self.tag_radio);
         v.section("gps", &self.gps);
         v.section("ground_base", &self.ground_base);
+        v.section("detector", &self.detector);
         v.section("association", &self.association);
         v.section("flight", &self.flight);
         v.section("mission", &self.mission);

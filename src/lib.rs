@@ -9,9 +9,11 @@
 //! * [`record`] — outcome metrics and `trajectories.csv` from the simulator's ground truth.
 //! * [`report`] — `report.json`.
 //! * [`plot`] — `map.png`.
+//! * [`detect`] — `ehc detect` and `ehc bench detector`: the real network on an image or video.
 //! * [`run`] — [`run::Simulation`] (step it yourself, as tests do) and [`run::run_scenario`].
 pub mod app;
 pub mod config;
+pub mod detect;
 pub mod plot;
 pub mod record;
 pub mod report;

@@ -60,6 +60,33 @@ enum Command {
         #[arg(long, value_name = "RESULT.txt")]
         out: PathBuf,
     },
+    /// Run the real detector (SSD on ONNX Runtime) on an image or a video; write the annotated
+    /// image/video and the detections in MOTChallenge det format.
+    Detect {
+        /// An image file (PNG, JPEG, ...)
+        #[arg(long, value_name = "FILE", conflicts_with = "video", required_unless_present = "video")]
+        image: Option<PathBuf>,
+        /// A video file (any format OpenCV reads)
+        #[arg(long, value_name = "FILE")]
+        video: Option<PathBuf>,
+        /// Output directory (created if missing)
+        #[arg(long, value_name = "DIR", default_value = "out/detect")]
+        out: PathBuf,
+        /// How each frame is covered
+        #[arg(long, value_enum, default_value_t = ehc::detect::DetectPass::AllTiles)]
+        pass: ehc::detect::DetectPass,
+        /// With --video: stop after this many frames
+        #[arg(long, value_name = "N")]
+        max_frames: Option<u64>,
+        /// Configuration to read `[detector]` from [default: configs/default.toml]
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+    },
+    /// Benchmarks that print figures.
+    Bench {
+        #[command(subcommand)]
+        what: BenchTarget,
+    },
     /// Print the elephant collar's power budget and battery life for a duty cycle.
     TagBudget {
         /// Configuration to read `[sim.tags]` from [default: configs/default.toml]
@@ -74,6 +101,22 @@ enum Command {
         /// Reports per second while awake (overrides `sim.tags.report_rate_hz`)
         #[arg(long, value_name = "HZ")]
         report_rate: Option<f32>,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchTarget {
+    /// The detector: per-tile latency, tiles per second, pre/post-processing and scheduler cost.
+    Detector {
+        /// Frame to run on [default: a synthetic 1280x720 frame]
+        #[arg(long, value_name = "FILE")]
+        image: Option<PathBuf>,
+        /// Scheduled tiles to time
+        #[arg(long, value_name = "N", default_value_t = 60)]
+        tiles: u32,
+        /// Configuration to read `[detector]` from [default: configs/default.toml]
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
     },
 }
 
@@ -155,6 +198,22 @@ fn run(cli: Cli) -> Result<()> {
                 out.display()
             );
             Ok(())
+        }
+        Command::Detect { image, video, out, pass, max_frames, config } => {
+            let cfg = load(&config.unwrap_or_else(default_config_path), None)?;
+            ehc::detect::detect_command(
+                &cfg.detector,
+                image.as_deref(),
+                video.as_deref(),
+                &out,
+                pass,
+                max_frames,
+            )
+        }
+        Command::Bench { what: BenchTarget::Detector { image, tiles, config } } => {
+            anyhow::ensure!(tiles > 0, "--tiles must be at least 1");
+            let cfg = load(&config.unwrap_or_else(default_config_path), None)?;
+            ehc::detect::bench_detector(&cfg.detector, image.as_deref(), tiles)
         }
         Command::TagBudget { config, scenario, awake_hours, report_rate } => {
             let base = config.unwrap_or_else(default_config_path);

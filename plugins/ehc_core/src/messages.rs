@@ -9,11 +9,13 @@ use bevy::prelude::*;
 mod mission;
 mod perception;
 mod sensing;
+mod truth;
 mod vehicle;
 
 pub use mission::*;
 pub use perception::*;
 pub use sensing::*;
+pub use truth::*;
 pub use vehicle::*;
 
 /// Registers every ehc message with the app (called by [`crate::EhcCorePlugin`]).
@@ -23,6 +25,7 @@ pub(crate) fn register_messages(app: &mut App) {
         .add_message::<TagReport>()
         .add_message::<GpsFix>()
         .add_message::<CameraFrame>()
+        .add_message::<CameraTruth>()
         .add_message::<Detections>()
         .add_message::<Tracks>()
         .add_message::<VehicleState>()

@@ -5,8 +5,8 @@
 //!
 //! | phase | who runs there | reads | writes |
 //! |---|---|---|---|
-//! | [`Sense`](EhcPhase::Sense) | backends only (sim world, serial XBee, camera, MAVLink) | hardware / simulated world | raw sensor messages: `RadioFrame`, `NmeaSentence`, `CameraFrame`, `VehicleState` |
-//! | [`Perceive`](EhcPhase::Perceive) | tag radio, GPS, detector, optical-flow tracker | raw sensor messages | `TagReport`, `GpsFix`, `Detections`, flow measurements |
+//! | [`Sense`](EhcPhase::Sense) | backends only (sim world, serial XBee, camera, MAVLink) | hardware / simulated world | raw sensor messages: `RadioFrame`, `NmeaSentence`, `CameraFrame`, `VehicleState`; `CameraTruth` where the backend knows it |
+//! | [`Perceive`](EhcPhase::Perceive) | tag radio, GPS, detector, optical-flow tracker | raw sensor messages, last `Tracks` (detector's tile attention) | `TagReport`, `GpsFix`, `Detections`, flow measurements |
 //! | [`Associate`](EhcPhase::Associate) | Kalman filter and matching | detections, flow | `Tracks` |
 //! | [`Decide`](EhcPhase::Decide) | mission state machine, failsafes | tracks, fixes, vehicle state | `MissionEvent`, targets, waypoints |
 //! | [`Control`](EhcPhase::Control) | PID visual servo, waypoint follower, flight envelope | targets, vehicle state | `VelocityCommand`, `SoundCommand` |

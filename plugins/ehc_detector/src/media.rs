@@ -1,0 +1,225 @@
+//! Images and videos in and out (OpenCV): decode to RGB8 frames, draw detections, write the
+//! annotated image or video. Feature `media` (on by default); the detector itself needs none of it.
+use std::path::{Path, PathBuf};
+
+use ehc_core::messages::Detection;
+use opencv::core::{Mat, Point, Rect, Scalar, Size, Vector};
+use opencv::prelude::*;
+use opencv::{imgcodecs, imgproc, videoio};
+
+use crate::labels::LabelMap;
+
+/// A media error, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum MediaError {
+    /// The file does not exist.
+    #[error("{0} does not exist")]
+    Missing(PathBuf),
+    /// OpenCV could not decode or open it.
+    #[error("cannot read {path}: {message}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// Writing failed.
+    #[error("cannot write {path}: {message}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+}
+
+/// An RGB8 image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RgbImage {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// `width × height × 3` bytes, row-major.
+    pub rgb: Vec<u8>,
+}
+
+fn bgr_to_rgb(bgr: &Mat, path: &Path) -> Result<RgbImage, MediaError> {
+    let read_err = |e: opencv::Error| MediaError::Read { path: path.to_owned(), message: e.to_string() };
+    let mut rgb = Mat::default();
+    imgproc::cvt_color_def(bgr, &mut rgb, imgproc::COLOR_BGR2RGB).map_err(read_err)?;
+    let (width, height) = (rgb.cols() as u32, rgb.rows() as u32);
+    let bytes = if rgb.is_continuous() {
+        rgb.data_bytes().map_err(read_err)?.to_vec()
+    } else {
+        rgb.try_clone().map_err(read_err)?.data_bytes().map_err(read_err)?.to_vec()
+    };
+    Ok(RgbImage { width, height, rgb: bytes })
+}
+
+fn rgb_to_bgr(image: &RgbImage) -> opencv::Result<Mat> {
+    let flat = Mat::from_slice(&image.rgb)?;
+    let rgb = flat.reshape(3, image.height as i32)?;
+    let mut bgr = Mat::default();
+    imgproc::cvt_color_def(&rgb, &mut bgr, imgproc::COLOR_RGB2BGR)?;
+    Ok(bgr)
+}
+
+/// Reads an image file (any format OpenCV decodes) as RGB8.
+pub fn read_image(path: &Path) -> Result<RgbImage, MediaError> {
+    if !path.exists() {
+        return Err(MediaError::Missing(path.to_owned()));
+    }
+    let bgr = imgcodecs::imread(path, imgcodecs::IMREAD_COLOR)
+        .map_err(|e| MediaError::Read { path: path.to_owned(), message: e.to_string() })?;
+    if bgr.empty() {
+        return Err(MediaError::Read {
+            path: path.to_owned(),
+            message: "not an image OpenCV can decode".into(),
+        });
+    }
+    bgr_to_rgb(&bgr, path)
+}
+
+/// Frames of a video file, decoded one at a time.
+pub struct VideoFrames {
+    capture: videoio::VideoCapture,
+    path: PathBuf,
+    frame: Mat,
+    /// Frames per second the file declares (0 if unknown).
+    pub fps: f64,
+}
+
+impl VideoFrames {
+    /// Opens a video file.
+    pub fn open(path: &Path) -> Result<Self, MediaError> {
+        if !path.exists() {
+            return Err(MediaError::Missing(path.to_owned()));
+        }
+        let read_err = |e: opencv::Error| MediaError::Read { path: path.to_owned(), message: e.to_string() };
+        let capture = videoio::VideoCapture::from_file(path, videoio::CAP_ANY).map_err(read_err)?;
+        if !capture.is_opened().map_err(read_err)? {
+            return Err(MediaError::Read {
+                path: path.to_owned(),
+                message: "OpenCV cannot open it as a video".into(),
+            });
+        }
+        let fps = capture.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
+        Ok(Self { capture, path: path.to_owned(), frame: Mat::default(), fps })
+    }
+
+    /// The next frame, or `None` at the end.
+    pub fn next_frame(&mut self) -> Result<Option<RgbImage>, MediaError> {
+        let ok = self
+            .capture
+            .read(&mut self.frame)
+            .map_err(|e| MediaError::Read { path: self.path.clone(), message: e.to_string() })?;
+        if !ok || self.frame.empty() {
+            return Ok(None);
+        }
+        bgr_to_rgb(&self.frame, &self.path).map(Some)
+    }
+}
+
+/// Draws each detection's box, class name and score on a BGR copy of `image`.
+fn annotate(image: &RgbImage, detections: &[Detection], labels: &LabelMap) -> opencv::Result<Mat> {
+    let mut bgr = rgb_to_bgr(image)?;
+    for d in detections {
+        let colour = match d.class_id {
+            crate::labels::ELEPHANT_CLASS_ID => Scalar::new(0.0, 200.0, 255.0, 0.0),
+            0 => Scalar::new(0.0, 255.0, 0.0, 0.0),
+            _ => Scalar::new(255.0, 128.0, 0.0, 0.0),
+        };
+        let b = &d.bbox;
+        let rect =
+            Rect::new(b.x_min as i32, b.y_min as i32, b.width().max(1.0) as i32, b.height().max(1.0) as i32);
+        imgproc::rectangle(&mut bgr, rect, colour, 2, imgproc::LINE_8, 0)?;
+        let name =
+            labels.name(d.class_id).map(str::to_owned).unwrap_or_else(|| format!("class {}", d.class_id));
+        let text = format!("{name} {:.2}", d.score);
+        let origin = Point::new(b.x_min as i32, (b.y_min as i32 - 4).max(12));
+        imgproc::put_text(
+            &mut bgr,
+            &text,
+            origin,
+            imgproc::FONT_HERSHEY_SIMPLEX,
+            0.5,
+            colour,
+            1,
+            imgproc::LINE_AA,
+            false,
+        )?;
+    }
+    Ok(bgr)
+}
+
+/// Writes `image` with `detections` drawn on it (format from the extension, e.g. `.png`).
+pub fn write_annotated_image(
+    path: &Path,
+    image: &RgbImage,
+    detections: &[Detection],
+    labels: &LabelMap,
+) -> Result<(), MediaError> {
+    let write_err = |e: opencv::Error| MediaError::Write { path: path.to_owned(), message: e.to_string() };
+    let bgr = annotate(image, detections, labels).map_err(write_err)?;
+    let ok = imgcodecs::imwrite(path, &bgr, &Vector::new()).map_err(write_err)?;
+    if !ok {
+        return Err(MediaError::Write {
+            path: path.to_owned(),
+            message: "OpenCV has no encoder for this extension".into(),
+        });
+    }
+    Ok(())
+}
+
+/// An annotated video being written (Motion-JPEG in AVI, which every OpenCV build can write).
+pub struct AnnotatedVideo {
+    writer: videoio::VideoWriter,
+    path: PathBuf,
+}
+
+impl AnnotatedVideo {
+    /// Creates `path` (an `.avi`) for `width × height` frames at `fps`.
+    pub fn create(path: &Path, width: u32, height: u32, fps: f64) -> Result<Self, MediaError> {
+        let write_err =
+            |e: opencv::Error| MediaError::Write { path: path.to_owned(), message: e.to_string() };
+        let fourcc = videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').map_err(write_err)?;
+        let fps = if fps > 0.0 { fps } else { 30.0 };
+        let writer =
+            videoio::VideoWriter::new(path, fourcc, fps, Size::new(width as i32, height as i32), true)
+                .map_err(write_err)?;
+        if !writer.is_opened().map_err(write_err)? {
+            return Err(MediaError::Write {
+                path: path.to_owned(),
+                message: "OpenCV cannot open a video writer".into(),
+            });
+        }
+        Ok(Self { writer, path: path.to_owned() })
+    }
+
+    /// Appends one annotated frame.
+    pub fn write(
+        &mut self,
+        image: &RgbImage,
+        detections: &[Detection],
+        labels: &LabelMap,
+    ) -> Result<(), MediaError> {
+        let write_err =
+            |e: opencv::Error| MediaError::Write { path: self.path.clone(), message: e.to_string() };
+        let bgr = annotate(image, detections, labels).map_err(write_err)?;
+        self.writer.write(&bgr).map_err(write_err)
+    }
+}
+
+/// One line of a MOTChallenge detection file: `frame,-1,x,y,w,h,score,-1,-1,-1` (1-based frame).
+pub fn mot_det_line(frame_1based: u64, d: &Detection) -> String {
+    let b = &d.bbox;
+    format!(
+        "{frame_1based},-1,{:.2},{:.2},{:.2},{:.2},{:.4},-1,-1,-1",
+        b.x_min,
+        b.y_min,
+        b.width(),
+        b.height(),
+        d.score
+    )
+}
