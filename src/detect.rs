@@ -210,13 +210,13 @@ pub fn bench_detector(config: &DetectorConfig, image: Option<&Path>, tiles: u32)
     let post = ms(times.postprocess - before_times.postprocess) / n;
     let overhead = ms(detector.stats().overhead - before_overhead) / n;
     println!(
-        "detector bench: {} tiles of a {}x{} frame, {} provider, {} intra-op thread(s), ONNX Runtime {}",
+        "detector bench: {} tiles of a {}x{} frame, {} provider, {} intra-op thread(s), {}",
         tiles,
         img.width,
         img.height,
         config.execution_provider.name(),
         config.intra_threads,
-        OnnxRuntime::load(&config.onnxruntime_library)?.version()
+        OnnxRuntime::load(&config.onnxruntime_library)?.library().display()
     );
     println!("  per tile, wall       {:8.3} ms   ({:.1} tiles/s)", ms(wall) / n, n / wall.as_secs_f64());
     println!("  network (inference)  {inf:8.3} ms");

@@ -3,28 +3,34 @@
 //! Each output pixel is the average of the source rectangle it covers, with fractional weights at
 //! the rectangle's borders (OpenCV's `INTER_AREA` for downscaling): no aliasing when a 512×412
 //! tile or a 1280×720 frame shrinks to 300×300, and exact copies at scale 1. The per-axis weight
-//! tables are computed once per (tile size, output size) and reused; the two passes use
-//! fixed-point (16.16) arithmetic and allocate nothing after the first call.
+//! tables are computed once per (tile size, output size) and reused. The vertical pass runs first
+//! (whole source rows, multiply-adds the compiler vectorises), then the horizontal pass on the
+//! already-shortened rows; both in fixed point, allocating nothing after the first call.
 use crate::tiles::TileRect;
 
-/// Source pixel index and its weight (sum 1.0 per output pixel in 16.16 fixed point).
+/// Source pixel index and its fixed-point weight.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Tap {
     src: u32,
     weight: u32,
 }
 
-/// Weights of one axis: `taps[start[o]..start[o + 1]]` feed output pixel `o`.
+/// Weights of one axis: `taps[start[o]..start[o + 1]]` feed output pixel `o`; they sum to
+/// exactly `1 << bits`.
 #[derive(Debug, Clone, PartialEq, Default)]
 struct AxisWeights {
     start: Vec<u32>,
     taps: Vec<Tap>,
 }
 
-const ONE: u32 = 1 << 16;
+/// Vertical weights: 16 fractional bits (255 · 2¹⁶ fits a u32 accumulator).
+const Y_BITS: u32 = 16;
+/// Horizontal weights: 14 bits (the vertical pass leaves 8 fractional bits: 2¹⁶ · 2¹⁴ < 2³²).
+const X_BITS: u32 = 14;
 
 impl AxisWeights {
-    fn new(src_len: u32, dst_len: u32) -> Self {
+    fn new(src_len: u32, dst_len: u32, bits: u32) -> Self {
+        let one = 1u32 << bits;
         let scale = src_len as f64 / dst_len as f64;
         let mut start = Vec::with_capacity(dst_len as usize + 1);
         let mut taps = Vec::new();
@@ -44,16 +50,16 @@ impl AxisWeights {
             let span = hi - lo;
             for s in first..last {
                 let overlap = (hi.min(s as f64 + 1.0) - lo.max(s as f64)).max(0.0) / span;
-                let w = (overlap * ONE as f64).round() as u32;
+                let w = (overlap * one as f64).round() as u32;
                 if w > 0 {
                     taps.push(Tap { src: s.min(src_len - 1), weight: w });
                     total += w;
                 }
             }
-            // Put the rounding residue on the largest tap so weights sum to exactly ONE.
+            // Put the rounding residue on the largest tap so weights sum to exactly `one`.
             let first_tap = start[o as usize] as usize;
             if let Some(best) = (first_tap..taps.len()).max_by_key(|&t| taps[t].weight) {
-                taps[best].weight = (taps[best].weight as i64 + ONE as i64 - total as i64) as u32;
+                taps[best].weight = (taps[best].weight as i64 + one as i64 - total as i64) as u32;
             }
         }
         start.push(taps.len() as u32);
@@ -63,16 +69,38 @@ impl AxisWeights {
     fn taps(&self, o: usize) -> &[Tap] {
         &self.taps[self.start[o] as usize..self.start[o + 1] as usize]
     }
+
+    /// The same weights with exactly `k` taps per output (zero-weight padding), as byte offsets
+    /// of RGB pixels: the horizontal pass's inner loop then has a fixed trip count.
+    fn dense(&self) -> (usize, Vec<u32>, Vec<u32>) {
+        let outputs = self.start.len().saturating_sub(1);
+        let k = (0..outputs).map(|o| self.taps(o).len()).max().unwrap_or(1).max(1);
+        let mut offsets = Vec::with_capacity(outputs * k);
+        let mut weights = Vec::with_capacity(outputs * k);
+        for o in 0..outputs {
+            let taps = self.taps(o);
+            for j in 0..k {
+                let tap = taps.get(j).copied().unwrap_or(Tap { src: taps[0].src, weight: 0 });
+                offsets.push(tap.src * 3);
+                weights.push(tap.weight);
+            }
+        }
+        (k, offsets, weights)
+    }
 }
 
 /// Crops and resizes tiles to a fixed output size, caching the weights of the last tile size.
 #[derive(Debug, Clone, Default)]
 pub struct TileResizer {
     key: Option<(u32, u32, u32, u32)>,
-    x_weights: AxisWeights,
+    x_taps: usize,
+    x_offsets: Vec<u32>,
+    x_weights: Vec<u32>,
     y_weights: AxisWeights,
-    /// Horizontal pass output: `tile.height × out_width × 3`, 16.16 fixed point.
-    rows: Vec<u32>,
+    /// Vertical pass output: `out_height × tile.width × 3`, 8 fractional bits.
+    rows: Vec<u16>,
+    /// One row's accumulator.
+    acc: Vec<u32>,
 }
 
 impl TileResizer {
@@ -95,44 +123,84 @@ impl TileResizer {
         debug_assert!(frame.len() >= (frame_width * (tile.y_end())) as usize * 3);
         let key = (tile.width, tile.height, out_width, out_height);
         if self.key != Some(key) {
-            self.x_weights = AxisWeights::new(tile.width, out_width);
-            self.y_weights = AxisWeights::new(tile.height, out_height);
+            (self.x_taps, self.x_offsets, self.x_weights) = AxisWeights::new(tile.width, out_width, X_BITS).dense();
+            self.y_weights = AxisWeights::new(tile.height, out_height, Y_BITS);
             self.key = Some(key);
         }
         let (ow, oh) = (out_width as usize, out_height as usize);
-        self.rows.resize(tile.height as usize * ow * 3, 0);
-        // Horizontal pass, tile row by tile row.
+        let tw3 = tile.width as usize * 3;
         let stride = frame_width as usize * 3;
-        for ty in 0..tile.height as usize {
-            let src_row = &frame[(tile.y as usize + ty) * stride + tile.x as usize * 3..];
-            let dst_row = &mut self.rows[ty * ow * 3..(ty + 1) * ow * 3];
-            for ox in 0..ow {
-                let (mut r, mut g, mut b) = (0u32, 0u32, 0u32);
-                for tap in self.x_weights.taps(ox) {
-                    let p = tap.src as usize * 3;
-                    r += src_row[p] as u32 * tap.weight;
-                    g += src_row[p + 1] as u32 * tap.weight;
-                    b += src_row[p + 2] as u32 * tap.weight;
+        let x0 = tile.x as usize * 3;
+        // Vertical pass: each output row is a weighted sum of whole tile rows.
+        self.rows.resize(oh * tw3, 0);
+        self.acc.resize(tw3, 0);
+        for oy in 0..oh {
+            self.acc.fill(0);
+            for tap in self.y_weights.taps(oy) {
+                let row_start = (tile.y as usize + tap.src as usize) * stride + x0;
+                let src = &frame[row_start..row_start + tw3];
+                let w = tap.weight;
+                for (a, &p) in self.acc.iter_mut().zip(src) {
+                    *a += p as u32 * w;
                 }
-                // Stored with 8 fractional bits to keep the vertical pass in u32 range.
-                dst_row[ox * 3] = r >> 8;
-                dst_row[ox * 3 + 1] = g >> 8;
-                dst_row[ox * 3 + 2] = b >> 8;
+            }
+            let dst = &mut self.rows[oy * tw3..(oy + 1) * tw3];
+            for (d, &a) in dst.iter_mut().zip(&self.acc) {
+                *d = ((a + (1 << (Y_BITS - 9))) >> (Y_BITS - 8)) as u16;
             }
         }
-        // Vertical pass.
+        // Horizontal pass on the shortened rows.
         out.resize(ow * oh * 3, 0);
-        for oy in 0..oh {
-            let dst = &mut out[oy * ow * 3..(oy + 1) * ow * 3];
-            let taps = self.y_weights.taps(oy);
-            for (i, d) in dst.iter_mut().enumerate() {
-                let mut acc = 0u64;
-                for tap in taps {
-                    acc += self.rows[tap.src as usize * ow * 3 + i] as u64 * tap.weight as u64;
-                }
-                // 8 + 16 fractional bits; round to nearest.
-                *d = ((acc + (1 << 23)) >> 24).min(255) as u8;
+        match self.x_taps {
+            1 => horizontal::<1>(&self.rows, tw3, &self.x_offsets, &self.x_weights, out),
+            2 => horizontal::<2>(&self.rows, tw3, &self.x_offsets, &self.x_weights, out),
+            3 => horizontal::<3>(&self.rows, tw3, &self.x_offsets, &self.x_weights, out),
+            4 => horizontal::<4>(&self.rows, tw3, &self.x_offsets, &self.x_weights, out),
+            k => horizontal_any(&self.rows, tw3, k, &self.x_offsets, &self.x_weights, out),
+        }
+    }
+}
+
+const SHIFT: u32 = 8 + X_BITS;
+const ROUND: u32 = 1 << (SHIFT - 1);
+
+/// The horizontal pass with exactly `K` taps per output pixel (the common case: a fixed trip
+/// count the compiler unrolls). Offsets were made from the tile width, so every read is in range;
+/// the slices are bounds-checked once per row, not per tap.
+fn horizontal<const K: usize>(rows: &[u16], tw3: usize, offsets: &[u32], weights: &[u32], out: &mut [u8]) {
+    let ow3 = offsets.len() / K * 3;
+    for (src, dst) in rows.chunks_exact(tw3).zip(out.chunks_exact_mut(ow3)) {
+        for ((px, o), w) in dst.chunks_exact_mut(3).zip(offsets.chunks_exact(K)).zip(weights.chunks_exact(K)) {
+            let (mut r, mut g, mut b) = (ROUND, ROUND, ROUND);
+            for j in 0..K {
+                let at = o[j] as usize;
+                let p: &[u16; 3] = src[at..at + 3].try_into().expect("three channels");
+                r += p[0] as u32 * w[j];
+                g += p[1] as u32 * w[j];
+                b += p[2] as u32 * w[j];
             }
+            px[0] = (r >> SHIFT).min(255) as u8;
+            px[1] = (g >> SHIFT).min(255) as u8;
+            px[2] = (b >> SHIFT).min(255) as u8;
+        }
+    }
+}
+
+/// The horizontal pass for any tap count (strong downscales).
+fn horizontal_any(rows: &[u16], tw3: usize, k: usize, offsets: &[u32], weights: &[u32], out: &mut [u8]) {
+    let ow3 = offsets.len() / k * 3;
+    for (src, dst) in rows.chunks_exact(tw3).zip(out.chunks_exact_mut(ow3)) {
+        for ((px, o), w) in dst.chunks_exact_mut(3).zip(offsets.chunks_exact(k)).zip(weights.chunks_exact(k)) {
+            let (mut r, mut g, mut b) = (ROUND, ROUND, ROUND);
+            for (&at, &w) in o.iter().zip(w) {
+                let at = at as usize;
+                r += src[at] as u32 * w;
+                g += src[at + 1] as u32 * w;
+                b += src[at + 2] as u32 * w;
+            }
+            px[0] = (r >> SHIFT).min(255) as u8;
+            px[1] = (g >> SHIFT).min(255) as u8;
+            px[2] = (b >> SHIFT).min(255) as u8;
         }
     }
 }
@@ -154,10 +222,10 @@ mod tests {
     #[test]
     fn weights_sum_to_one_for_every_output_pixel() {
         for &(s, d) in &[(512u32, 300u32), (412, 300), (1280, 300), (300, 300), (200, 300), (7, 3)] {
-            let w = AxisWeights::new(s, d);
+            let w = AxisWeights::new(s, d, Y_BITS);
             for o in 0..d as usize {
                 let sum: u32 = w.taps(o).iter().map(|t| t.weight).sum();
-                assert_eq!(sum, ONE, "{s}->{d} pixel {o}");
+                assert_eq!(sum, 1 << Y_BITS, "{s}->{d} pixel {o}");
                 assert!(w.taps(o).iter().all(|t| t.src < s));
             }
         }

@@ -111,15 +111,4 @@ impl OnnxRuntime {
     pub fn library(&self) -> &Path {
         &self.library
     }
-
-    /// ONNX Runtime's version string, e.g. `1.32.0`.
-    pub fn version(&self) -> String {
-        // The build info starts "ORT Build Info: git-branch=rel-1.32.0, ..."; fall back to it whole.
-        let info = ort::info();
-        info.split("rel-")
-            .nth(1)
-            .and_then(|s| s.split(',').next())
-            .map(str::to_owned)
-            .unwrap_or_else(|| info.to_owned())
-    }
 }
