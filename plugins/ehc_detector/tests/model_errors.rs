@@ -149,3 +149,15 @@ fn an_unknown_class_in_the_config_is_named() {
     let err = DetectorPlugin::simulated(config).err().expect("refused").to_string();
     assert!(err.contains("`mammoth`") && err.contains("coco_labels.txt"), "{err}");
 }
+
+#[test]
+fn asking_for_cuda_on_the_cpu_build_is_an_error_not_a_silent_fallback() {
+    // The PyPI wheel scripts/setup.sh installs is the CPU build: no CUDA, no TensorRT.
+    for provider in [ExecutionProvider::Cuda, ExecutionProvider::Tensorrt] {
+        let options = SessionOptions { provider, ..SessionOptions::default() };
+        let err = SsdModel::load(&common::runtime(), &common::config().model, options).unwrap_err();
+        assert!(matches!(err, DetectorError::ExecutionProvider { .. }), "{provider:?}: {err:?}");
+        let text = err.to_string();
+        assert!(text.contains(provider.name()) && text.contains("libonnxruntime"), "{text}");
+    }
+}
