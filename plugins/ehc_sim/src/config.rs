@@ -25,6 +25,8 @@ pub struct SimConfig {
     pub radio: crate::radio_channel::RadioChannelConfig,
     /// `[sim.drone_gps]`: the drone's GPS receiver.
     pub drone_gps: DroneGpsConfig,
+    /// `[sim.camera]`: the gimbal camera under the drone.
+    pub camera: crate::camera::CameraConfig,
     /// `[[sim.herds]]`: the families present at the start.
     #[serde(default)]
     pub herds: Vec<HerdSpawn>,
@@ -217,6 +219,7 @@ impl Validate for SimConfig {
         v.section("tags", &self.tags);
         v.section("radio", &self.radio);
         v.section("drone_gps", &self.drone_gps);
+        v.section("camera", &self.camera);
         for (i, herd) in self.herds.iter().enumerate() {
             v.section(&format!("herds[{i}]"), herd);
         }

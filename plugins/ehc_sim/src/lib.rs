@@ -6,8 +6,13 @@
 //! ([`battery`]), wind ([`wind`]) and a GPS receiver ([`drone_gps`]), and elephant families
 //! ([`behaviour`], [`reaction`]) that walk, raid crops and run from the drone's bee sound. With
 //! [`SimTagsPlugin`], the elephants wear GPS collars ([`tag_device`], [`tag_power`],
-//! [`gps_receiver`]) that report over a lossy XBee link ([`radio_channel`], [`tags`]). It is a *backend*: it feeds `Sense` and
-//! drains `Act`, exactly as the hardware backends do, so autonomy plugins never depend on it.
+//! [`gps_receiver`]) that report over a lossy XBee link ([`radio_channel`], [`tags`]). With
+//! [`SimCameraPlugin`], a gimbal camera under the drone ([`camera`]) renders what it sees on the
+//! CPU ([`render`]: textured savanna and crop rows, 3-D elephants with moving legs, sun, shadows,
+//! sensor noise) and publishes it with its ground truth ([`CameraTruth`]). It is a *backend*: it
+//! feeds `Sense` and drains `Act`, exactly as the hardware backends do, so autonomy plugins never
+//! depend on it. The renderer is plain Rust ([`render::SceneRenderer`]): tests and tools render
+//! frames and ground truth from poses without an app.
 //!
 //! World frame: ENU, metres (x east, y north, z up); rapier's gravity is set along −z.
 //!
@@ -15,23 +20,28 @@
 //! `VelocityCommand`, `SoundCommand` (in `Act`); resources [`SimConfigRes`],
 //! `ehc_core::world::WorldConfig`, `ehc_core::SeededRng` (streams `sim.wind`,
 //! `sim.elephants.walk`, `sim.elephants.reaction`, `sim.elephants.spawn`, `sim.drone_gps`,
-//! `sim.tags`, `sim.radio`).
+//! `sim.tags`, `sim.radio`; with the camera `sim.camera`, `sim.camera.noise`,
+//! `sim.camera.ground`); with [`SimCameraPlugin`], the drone's and elephants' rapier poses.
 //!
 //! # Writes
-//! `VehicleState`, `NmeaSentence` (drone GPS), `RadioBytes` (collars, with [`SimTagsPlugin`]) in
-//! `Sense`; resource [`GroundTruth`] (every step, after physics); rapier bodies and forces.
+//! `VehicleState`, `NmeaSentence` (drone GPS), `RadioBytes` (collars, with [`SimTagsPlugin`]),
+//! `CameraFrame` (with [`SimCameraPlugin`], RGB8 at `frame_rate_hz`) in `Sense`; resources
+//! [`GroundTruth`] (every step, after physics) and [`CameraTruth`] (every camera frame: each
+//! visible elephant's box and visible fraction); rapier bodies and forces.
 //!
 //! # Runs in
 //! | set | schedule / phase | what |
 //! |---|---|---|
-//! | [`SimSystems::PublishSensors`] | `FixedUpdate` / `EhcPhase::Sense` | vehicle state, drone GPS, collars |
+//! | [`SimSystems::PublishSensors`] | `FixedUpdate` / `EhcPhase::Sense` | vehicle state, drone GPS, collars, camera frames |
 //! | [`SimSystems::ApplyCommands`] | `FixedUpdate` / `EhcPhase::Act` | drone inner loop, battery, wind |
 //! | [`SimSystems::WorldDynamics`] | `FixedUpdate` / `EhcPhase::Act`, after commands | elephants |
 //! | rapier `PhysicsSet`s | `FixedPostUpdate` | physics step |
 //! | [`SimSystems::RecordTruth`] | `FixedPostUpdate`, after rapier's writeback | [`GroundTruth`] |
 //!
 //! # Configuration
-//! `[sim]` ([`SimConfig`]) and `[world]` of `configs/default.toml`.
+//! `[sim]` ([`SimConfig`]) and `[world]` of `configs/default.toml`; the camera's is
+//! `[sim.camera]` ([`camera::CameraConfig`]: 1280x720, 75° horizontal field of view, gimbal
+//! pitched 60° down, 30 fps, `enabled = false`, so `ehc sim` does not pay for rendering).
 //!
 //! # Example
 //! ```no_run
@@ -41,12 +51,15 @@
 //! let (sim, world) = configs();
 //! let mut app = App::new();
 //! app.add_plugins((MinimalPlugins, bevy::transform::TransformPlugin, EhcCorePlugin::simulated(30.0, 1)))
-//!     .add_plugins(ehc_sim::SimPlugin { sim, world });
+//!     .add_plugins(ehc_sim::SimPlugin { sim: sim.clone(), world });
+//! // Optional: the camera (publishes `CameraFrame` in `Sense`).
+//! app.add_plugins(ehc_sim::SimCameraPlugin { camera: sim.camera });
 //! app.update();
 //! ```
 
 pub mod battery;
 pub mod behaviour;
+pub mod camera;
 pub mod config;
 pub mod drone;
 pub mod drone_gps;
@@ -56,6 +69,8 @@ pub mod ground_truth;
 pub mod inner_loop;
 pub mod radio_channel;
 pub mod reaction;
+pub mod render;
+pub mod sim_camera;
 pub mod tag_device;
 pub mod tag_power;
 pub mod tags;
@@ -70,6 +85,7 @@ pub use config::SimConfig;
 pub use drone::SimDrone;
 pub use elephants::{Elephant, Families};
 pub use ground_truth::{DroneTruth, ElephantTruth, GroundTruth};
+pub use sim_camera::{CameraTruth, SimCameraPlugin};
 pub use tags::{SimTags, SimTagsPlugin};
 pub use world::SimConfigRes;
 

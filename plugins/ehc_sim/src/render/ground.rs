@@ -1,0 +1,396 @@
+//! The savanna floor as the camera sees it, baked once per seed: a tiled savanna texture (value
+//! noise at several scales for soil and grass, bare patches, bushes and tree crowns stamped in), a
+//! tiled crop-row texture for the farm, a mask of the protected area, and a low-frequency
+//! world-scale modulation that hides the tiles' period. Every texture has a mip chain; the
+//! renderer picks a level per image row from the ground-sample distance, so the texture does not
+//! alias (shimmer) as the camera moves: shimmering destroys optical flow.
+use bevy::math::Vec2;
+use ehc_core::world::ProtectedArea;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+/// A square, power-of-two, wrapping RGB texture with its mip chain (RGBX packed in `u32`).
+#[derive(Debug, Clone)]
+pub struct MipTexture {
+    /// Level 0 first; level `k` is `side >> k` texels wide.
+    pub levels: Vec<Vec<u32>>,
+    /// Side of level 0, texels.
+    pub side: u32,
+}
+
+/// RGB bytes into one `u32`.
+pub fn pack(rgb: [f32; 3]) -> u32 {
+    let c = |v: f32| v.clamp(0.0, 255.0).round() as u32;
+    c(rgb[0]) | (c(rgb[1]) << 8) | (c(rgb[2]) << 16)
+}
+
+/// One channel (0 = R) of a packed texel.
+#[inline(always)]
+pub fn channel(t: u32, c: u32) -> f32 {
+    ((t >> (8 * c)) & 0xff) as f32
+}
+
+impl MipTexture {
+    /// The texture with `level0` (side × side) and its box-filtered mips down to 1 × 1.
+    pub fn new(level0: Vec<u32>, side: u32) -> Self {
+        assert!(side.is_power_of_two() && level0.len() == (side * side) as usize);
+        let mut levels = vec![level0];
+        let mut s = side;
+        while s > 1 {
+            let prev = levels.last().expect("level 0 exists");
+            let n = s / 2;
+            let mut next = Vec::with_capacity((n * n) as usize);
+            for y in 0..n {
+                for x in 0..n {
+                    let at = |dx: u32, dy: u32| prev[((2 * y + dy) * s + 2 * x + dx) as usize];
+                    let t = [at(0, 0), at(1, 0), at(0, 1), at(1, 1)];
+                    let mut rgb = [0.0; 3];
+                    for (c, v) in rgb.iter_mut().enumerate() {
+                        *v = t.iter().map(|&t| channel(t, c as u32)).sum::<f32>() * 0.25;
+                    }
+                    next.push(pack(rgb));
+                }
+            }
+            levels.push(next);
+            s = n;
+        }
+        Self { levels, side }
+    }
+
+    /// Bilinear sample of `level` at texel coordinates `(u, v)` of that level (wrapping), RGB.
+    #[inline(always)]
+    pub fn bilinear(&self, level: usize, u: f32, v: f32) -> [f32; 3] {
+        let tex = &self.levels[level];
+        let mask = (self.side >> level) as i32 - 1;
+        let shift = (self.side >> level).trailing_zeros();
+        let (u, v) = (u - 0.5, v - 0.5);
+        let (fu, fv) = (u.floor(), v.floor());
+        let (wu, wv) = (u - fu, v - fv);
+        let (x0, y0) = (fu as i32 & mask, fv as i32 & mask);
+        let (x1, y1) = ((x0 + 1) & mask, (y0 + 1) & mask);
+        let row0 = (y0 << shift) as usize;
+        let row1 = (y1 << shift) as usize;
+        let t00 = tex[row0 + x0 as usize];
+        let t10 = tex[row0 + x1 as usize];
+        let t01 = tex[row1 + x0 as usize];
+        let t11 = tex[row1 + x1 as usize];
+        let mut out = [0.0; 3];
+        for (c, o) in out.iter_mut().enumerate() {
+            let c = c as u32;
+            let top = channel(t00, c) + (channel(t10, c) - channel(t00, c)) * wu;
+            let bottom = channel(t01, c) + (channel(t11, c) - channel(t01, c)) * wu;
+            *o = top + (bottom - top) * wv;
+        }
+        out
+    }
+
+    /// Number of mip levels.
+    pub fn level_count(&self) -> usize {
+        self.levels.len()
+    }
+}
+
+/// Periodic value noise on a `period × period` lattice, smooth (smoothstep) between lattice
+/// points, values in [0, 1). `x`, `y` in lattice units.
+fn value_noise(x: f32, y: f32, period: u32, salt: u64) -> f32 {
+    let (fx, fy) = (x.floor(), y.floor());
+    let (tx, ty) = (x - fx, y - fy);
+    let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
+    let p = period as i64;
+    let at = |ix: i64, iy: i64| lattice_value(ix.rem_euclid(p) as u64, iy.rem_euclid(p) as u64, salt);
+    let (ix, iy) = (fx as i64, fy as i64);
+    let a = at(ix, iy) + (at(ix + 1, iy) - at(ix, iy)) * sx;
+    let b = at(ix, iy + 1) + (at(ix + 1, iy + 1) - at(ix, iy + 1)) * sx;
+    a + (b - a) * sy
+}
+
+/// A hash of a lattice point to [0, 1) (splitmix64 finaliser).
+fn lattice_value(x: u64, y: u64, salt: u64) -> f32 {
+    let mut z = x.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ salt;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 40) as f32 / (1u64 << 24) as f32
+}
+
+/// Sum of octaves of periodic value noise over a `side`-texel tile: `cells` lattice cells per
+/// tile at the coarsest octave, doubling per octave, amplitude `gain` per octave; in [0, 1].
+fn fbm(x: f32, y: f32, side: u32, cells: u32, octaves: u32, gain: f32, salt: u64) -> f32 {
+    let (mut sum, mut norm, mut amp, mut n) = (0.0, 0.0, 1.0, cells);
+    for o in 0..octaves {
+        let scale = n as f32 / side as f32;
+        sum += amp * value_noise(x * scale, y * scale, n, salt.wrapping_add(o as u64 * 7919));
+        norm += amp;
+        amp *= gain;
+        n *= 2;
+    }
+    sum / norm
+}
+
+fn mix(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
+    let t = t.clamp(0.0, 1.0);
+    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
+}
+
+fn scale(a: [f32; 3], s: f32) -> [f32; 3] {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+fn smooth(e0: f32, e1: f32, x: f32) -> f32 {
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+// Colours are camera codes (0–255) at full daylight exposure. Laterite soil of the dry zone is
+// red-brown; dry-season grass straw to olive; bushes and tree crowns dark olive green.
+const SOIL: [f32; 3] = [150.0, 104.0, 74.0];
+const BARE: [f32; 3] = [176.0, 136.0, 100.0];
+const DRY_GRASS: [f32; 3] = [168.0, 150.0, 92.0];
+const GREEN_GRASS: [f32; 3] = [104.0, 122.0, 62.0];
+const BUSH: [f32; 3] = [58.0, 78.0, 40.0];
+const TREE: [f32; 3] = [44.0, 66.0, 36.0];
+const CROP: [f32; 3] = [70.0, 132.0, 48.0];
+const FURROW: [f32; 3] = [112.0, 80.0, 58.0];
+
+/// The baked ground of one seed.
+#[derive(Debug, Clone)]
+pub struct GroundTexture {
+    /// The savanna tile.
+    pub savanna: MipTexture,
+    /// The crop-row tile (rows along world x, east).
+    pub crops: MipTexture,
+    /// One texel, metres.
+    pub texel_m: f32,
+    /// Low-frequency brightness modulation tile (`macro_side²`, one cell = `macro_cell_m`).
+    pub macro_gain: Vec<f32>,
+    /// Side of the modulation tile, cells (a power of two).
+    pub macro_side: u32,
+    /// One modulation cell, metres.
+    pub macro_cell_m: f32,
+    /// The protected area as a raster: 1 inside.
+    pub farm: FarmMask,
+}
+
+/// The protected area rasterised on a regular grid (cheap per-pixel inside test).
+#[derive(Debug, Clone)]
+pub struct FarmMask {
+    /// South-west corner, ENU metres.
+    pub origin_m: Vec2,
+    /// Cell size, metres.
+    pub cell_m: f32,
+    /// Cells east, north.
+    pub cols: u32,
+    /// Cells north.
+    pub rows: u32,
+    /// 1 inside, 0 outside, row-major from the south-west.
+    pub inside: Vec<u8>,
+}
+
+impl FarmMask {
+    /// Rasterise `area` at ~0.5 m (coarser for areas wider than 2 km).
+    pub fn new(area: &ProtectedArea) -> Self {
+        let (min, max) = match area {
+            ProtectedArea::Circle { center_m, radius_m } => {
+                let c = Vec2::from_array(*center_m);
+                (c - Vec2::splat(*radius_m), c + Vec2::splat(*radius_m))
+            }
+            ProtectedArea::Polygon { vertices_m } => vertices_m
+                .iter()
+                .fold((Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)), |(lo, hi), v| {
+                    (lo.min(Vec2::from_array(*v)), hi.max(Vec2::from_array(*v)))
+                }),
+        };
+        let extent = (max - min).max_element().max(1.0);
+        let cell_m = (extent / 4096.0).max(0.5);
+        let cols = ((max.x - min.x) / cell_m).ceil() as u32 + 1;
+        let rows = ((max.y - min.y) / cell_m).ceil() as u32 + 1;
+        let mut inside = vec![0u8; (cols * rows) as usize];
+        for r in 0..rows {
+            for c in 0..cols {
+                let p = min + (Vec2::new(c as f32, r as f32) + 0.5) * cell_m;
+                inside[(r * cols + c) as usize] = u8::from(area.contains(p));
+            }
+        }
+        Self { origin_m: min, cell_m, cols, rows, inside }
+    }
+
+    /// Whether ground point `(x, y)` is inside.
+    #[inline(always)]
+    pub fn contains(&self, x: f32, y: f32) -> bool {
+        let c = ((x - self.origin_m.x) / self.cell_m).floor();
+        let r = ((y - self.origin_m.y) / self.cell_m).floor();
+        if c < 0.0 || r < 0.0 || c >= self.cols as f32 || r >= self.rows as f32 {
+            return false;
+        }
+        self.inside[(r as u32 * self.cols + c as u32) as usize] != 0
+    }
+}
+
+impl GroundTexture {
+    /// Bake the ground for `area`: `side`-texel tiles of `texel_m` metres, features placed by `rng`.
+    pub fn bake(side: u32, texel_m: f32, area: &ProtectedArea, rng: &mut ChaCha8Rng) -> Self {
+        let salt: u64 = rng.random();
+        let tile_m = side as f32 * texel_m;
+        let mut savanna = vec![0u32; (side * side) as usize];
+        // Cells per tile of the noise octaves, from the tile's size in metres: the coarsest
+        // octave has cells of ~8 m (grass/bare patches), the finest ~texel size (grass blades).
+        let coarse_cells = ((tile_m / 8.0).round() as u32).max(1).next_power_of_two();
+        let fine_octaves = ((side / coarse_cells).trailing_zeros()).max(1);
+        for y in 0..side {
+            for x in 0..side {
+                let (fx, fy) = (x as f32, y as f32);
+                let patch = fbm(fx, fy, side, coarse_cells, 3, 0.5, salt);
+                let dryness = fbm(fx, fy, side, coarse_cells * 2, 2, 0.5, salt ^ 0x55);
+                let detail = fbm(
+                    fx,
+                    fy,
+                    side,
+                    coarse_cells * 8,
+                    fine_octaves.saturating_sub(2).max(1),
+                    0.7,
+                    salt ^ 0xAA,
+                );
+                let grass_cover = smooth(0.38, 0.55, patch);
+                let grass = mix(GREEN_GRASS, DRY_GRASS, dryness * 1.4 - 0.2);
+                let soil = mix(SOIL, BARE, smooth(0.3, 0.15, patch));
+                let base = mix(soil, grass, grass_cover);
+                // Grass tufts and soil grain: strong fine contrast (corner features).
+                let s = 0.72 + 0.56 * detail;
+                savanna[(y * side + x) as usize] = pack(scale(base, s));
+            }
+        }
+        // Bushes (~1 per 80 m², 0.6–1.8 m radius) and tree crowns (~1 per 600 m², 2.5–5 m).
+        let area_m2 = tile_m * tile_m;
+        let stamp = |tex: &mut Vec<u32>,
+                     rng: &mut ChaCha8Rng,
+                     count: usize,
+                     r_range: (f32, f32),
+                     colour: [f32; 3]| {
+            for _ in 0..count {
+                let cx = rng.random::<f32>() * side as f32;
+                let cy = rng.random::<f32>() * side as f32;
+                let r_px = (r_range.0 + rng.random::<f32>() * (r_range.1 - r_range.0)) / texel_m;
+                let tint = 0.8 + 0.4 * rng.random::<f32>();
+                let lobe_salt: u64 = rng.random();
+                let reach = (r_px * 1.35).ceil() as i32;
+                for dy in -reach..=reach {
+                    for dx in -reach..=reach {
+                        let d = ((dx * dx + dy * dy) as f32).sqrt() / r_px;
+                        let angle = (dy as f32).atan2(dx as f32);
+                        // Noise around a circle: continuous all the way round.
+                        let lobes =
+                            value_noise(4.0 + 1.6 * angle.cos(), 4.0 + 1.6 * angle.sin(), 1 << 20, lobe_salt);
+                        let edge = 0.8 + 0.45 * lobes;
+                        if d > edge {
+                            continue;
+                        }
+                        let x = (cx as i32 + dx).rem_euclid(side as i32) as u32;
+                        let y = (cy as i32 + dy).rem_euclid(side as i32) as u32;
+                        let i = (y * side + x) as usize;
+                        let old = tex[i];
+                        let old = [channel(old, 0), channel(old, 1), channel(old, 2)];
+                        // Leaf clumps: brighter crown top, dark rim, texture from the tile below.
+                        let grain = (old[0] + old[1] + old[2]) / 400.0;
+                        let shade = 1.15 - 0.5 * (d / edge) * (d / edge);
+                        let c = scale(colour, tint * shade * (0.7 + 0.5 * grain));
+                        tex[i] = pack(mix(old, c, smooth(1.0, 0.85, d / edge)));
+                    }
+                }
+            }
+        };
+        stamp(&mut savanna, rng, (area_m2 / 80.0).ceil() as usize, (0.6, 1.8), BUSH);
+        stamp(&mut savanna, rng, (area_m2 / 600.0).ceil() as usize, (2.5, 5.0), TREE);
+
+        // Crop rows along x: maize-like rows 0.8 m apart (a common maize row spacing is
+        // 0.75–0.9 m), plants every ~0.3 m along a row, furrows of darker soil between rows.
+        let crop_side = side.min(1024);
+        let mut crops = vec![0u32; (crop_side * crop_side) as usize];
+        let crop_tile_m = crop_side as f32 * texel_m;
+        let rows_per_tile = (crop_tile_m / 0.8).round().max(1.0);
+        let row_px = crop_side as f32 / rows_per_tile;
+        let plants_per_row = (crop_tile_m / 0.3).round().max(1.0);
+        let plant_px = crop_side as f32 / plants_per_row;
+        let coarse = ((crop_tile_m / 8.0).round() as u32).max(1).next_power_of_two();
+        for y in 0..crop_side {
+            for x in 0..crop_side {
+                let (fx, fy) = (x as f32, y as f32);
+                let across = ((fy / row_px).fract() - 0.5).abs() * 2.0; // 0 on the row line
+                let along = ((fx / plant_px).fract() - 0.5).abs() * 2.0;
+                let vigour = fbm(fx, fy, crop_side, coarse, 2, 0.5, salt ^ 0x77);
+                let grain = fbm(fx, fy, crop_side, coarse * 16, 3, 0.6, salt ^ 0x99);
+                let leaf = smooth(0.55 + 0.2 * vigour, 0.2, across * (0.7 + 0.5 * along));
+                let soil = scale(FURROW, 0.8 + 0.4 * grain);
+                let plant = scale(CROP, 0.75 + 0.5 * grain * (0.6 + 0.6 * vigour));
+                crops[(y * crop_side + x) as usize] = pack(mix(soil, plant, leaf));
+            }
+        }
+
+        // World-scale brightness modulation: 8 m cells over a 2 km tile (no visible period).
+        let macro_side = 256u32;
+        let mut macro_gain = Vec::with_capacity((macro_side * macro_side) as usize);
+        for y in 0..macro_side {
+            for x in 0..macro_side {
+                let n = fbm(x as f32, y as f32, macro_side, 8, 4, 0.55, salt ^ 0x33);
+                macro_gain.push(0.8 + 0.4 * n);
+            }
+        }
+        Self {
+            savanna: MipTexture::new(savanna, side),
+            crops: MipTexture::new(crops, crop_side),
+            texel_m,
+            macro_gain,
+            macro_side,
+            macro_cell_m: 8.0,
+            farm: FarmMask::new(area),
+        }
+    }
+
+    /// The modulation gain at ground point `(x, y)`, bilinear.
+    #[inline(always)]
+    pub fn macro_at(&self, x: f32, y: f32) -> f32 {
+        let (u, v) = (x / self.macro_cell_m, y / self.macro_cell_m);
+        let (fu, fv) = (u.floor(), v.floor());
+        let (wu, wv) = (u - fu, v - fv);
+        let m = self.macro_side as i32 - 1;
+        let (x0, y0) = (fu as i32 & m, fv as i32 & m);
+        let (x1, y1) = ((x0 + 1) & m, (y0 + 1) & m);
+        let s = self.macro_side as usize;
+        let g = |x: i32, y: i32| self.macro_gain[y as usize * s + x as usize];
+        let top = g(x0, y0) + (g(x1, y0) - g(x0, y0)) * wu;
+        let bottom = g(x0, y1) + (g(x1, y1) - g(x0, y1)) * wu;
+        top + (bottom - top) * wv
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn mips_average_and_noise_wraps() {
+        let t = MipTexture::new(
+            vec![pack([0.0, 100.0, 200.0]), pack([100.0, 100.0, 0.0]), 0, pack([100.0, 0.0, 0.0])],
+            2,
+        );
+        assert_eq!(t.level_count(), 2);
+        assert_eq!(t.levels[1][0], pack([50.0, 50.0, 50.0]));
+        // Periodic: the same value one period apart.
+        let a = value_noise(0.3, 2.7, 8, 5);
+        assert!((a - value_noise(8.3, 10.7, 8, 5)).abs() < 1e-6);
+        assert!(a != value_noise(0.3, 2.7, 8, 6));
+    }
+
+    #[test]
+    fn farm_mask_matches_the_polygon() {
+        let area = ProtectedArea::Polygon { vertices_m: vec![[0.0, 0.0], [40.0, 0.0], [0.0, 40.0]] };
+        let mask = FarmMask::new(&area);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..500 {
+            let p = Vec2::new(rng.random::<f32>() * 60.0 - 10.0, rng.random::<f32>() * 60.0 - 10.0);
+            if area.signed_distance(p).abs() > 1.0 {
+                assert_eq!(mask.contains(p.x, p.y), area.contains(p), "{p}");
+            }
+        }
+    }
+}

@@ -1,0 +1,714 @@
+//! The simulated camera's CPU renderer: what the drone's camera sees, and the ground truth of
+//! every frame. Plain Rust (no Bevy app needed): give it a seed, the world, the elephants' poses
+//! and a camera pose; it returns the RGB8 frame and each visible elephant's box.
+//!
+//! A frame is made in four passes, all deterministic for a (seed, frame id):
+//! 1. **Ground** ([`ground`]): the ground is the plane z = 0, so each pixel's ground point follows
+//!    from the ray through it with one division; the texture level is chosen per row from the
+//!    ground-sample distance (no shimmer), crops where the point is inside the protected area, a
+//!    low-frequency modulation that hides the texture's tiling; sky where a ray misses the ground.
+//! 2. **Shadows**: each elephant's torso and head shadow the ground along the sun direction.
+//! 3. **Elephants** ([`elephant`]): ray–ellipsoid tests inside each body part's projected box,
+//!    a z-buffer between all elephants and an id buffer; Lambert shading with sun and sky, a
+//!    wrinkled skin texture.
+//! 4. **Sensor** ([`sensor`]): auto exposure, shot and read noise, gain, 8-bit output.
+//!
+//! Ground truth ([`GtBox`]): an elephant's box is the bounding box of its pixels in the id buffer
+//! (its visible extent, clipped to the frame); its visibility is the number of those pixels over
+//! the pixels its body covers with nothing in front (counted beyond the frame's edges too, so
+//! an elephant half out of the frame has visibility ≈ 0.5).
+//!
+//! ```no_run
+//! use ehc_sim::camera::{CameraPose, Lighting};
+//! use ehc_sim::render::{ElephantPose, Scene, SceneRenderer};
+//! # fn inputs() -> (ehc_sim::camera::CameraConfig, ehc_core::world::WorldConfig, CameraPose) { unimplemented!() }
+//! let (config, world, pose) = inputs();
+//! let mut renderer = SceneRenderer::new(&config, &world, [1.6, 0.7, 1.3], 7);
+//! let elephants = [ElephantPose { id: 0, position_m: [30.0, 5.0, 1.3].into(), yaw_rad: 0.0, gait_phase_rad: 0.0, speed_m_s: 1.0 }];
+//! let frame = renderer.render(&pose, &Scene { elephants: &elephants, lighting: Lighting::from_sun(50.0, 120.0), markers: &[] }, 0);
+//! println!("{} visible elephants", frame.gt.len());
+//! ```
+pub mod elephant;
+pub mod ground;
+pub mod sensor;
+
+use std::sync::Arc;
+
+use bevy::math::{Mat3, Vec2, Vec3};
+use ehc_core::SeededRng;
+use ehc_core::world::WorldConfig;
+
+use crate::camera::{CameraConfig, CameraPose, Lighting, PinholeCamera};
+use elephant::{BodyPart, Ellipsoid, body_parts, swing_for_speed};
+use ground::{GroundTexture, MipTexture};
+use sensor::Sensor;
+
+/// One elephant as the camera needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ElephantPose {
+    /// Elephant id (the MOTChallenge track id is `id + 1`).
+    pub id: u32,
+    /// Centre of its collision box, ENU metres (z = half its height on flat ground).
+    pub position_m: Vec3,
+    /// Body yaw, ENU, counter-clockwise from east, radians.
+    pub yaw_rad: f32,
+    /// Where its legs are in the stride cycle, radians (see [`GaitTracker`]).
+    pub gait_phase_rad: f32,
+    /// Ground speed, m/s (sets the legs' swing).
+    pub speed_m_s: f32,
+}
+
+/// A small bright sphere, as a calibration target (not part of the ground truth).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Marker {
+    /// Centre, ENU metres.
+    pub position_m: Vec3,
+    /// Radius, metres.
+    pub radius_m: f32,
+}
+
+/// What is in front of the camera this frame.
+#[derive(Debug, Clone, Copy)]
+pub struct Scene<'a> {
+    /// The elephants (any order).
+    pub elephants: &'a [ElephantPose],
+    /// Sun and sky.
+    pub lighting: Lighting,
+    /// Calibration markers.
+    pub markers: &'a [Marker],
+}
+
+/// One visible elephant's ground truth in a frame. Pixel coordinates are 0-based: the box covers
+/// pixel columns `x .. x + w` and rows `y .. y + h`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GtBox {
+    /// Elephant id.
+    pub id: u32,
+    /// Leftmost visible pixel column.
+    pub x: u32,
+    /// Topmost visible pixel row.
+    pub y: u32,
+    /// Width, pixels.
+    pub w: u32,
+    /// Height, pixels.
+    pub h: u32,
+    /// Visible pixels.
+    pub visible_px: u32,
+    /// Pixels of the body with nothing in front, counted beyond the frame's edges too.
+    pub unoccluded_px: u32,
+}
+
+impl GtBox {
+    /// Visible fraction, 0..1.
+    pub fn visibility(&self) -> f32 {
+        self.visible_px as f32 / self.unoccluded_px.max(1) as f32
+    }
+
+    /// The MOTChallenge ground-truth line (`frame,id,bb_left,bb_top,width,height,1,1,visibility`)
+    /// for 1-based `frame`: ids are `id + 1` and `bb_left`/`bb_top` 1-based, as MOT15 gt files.
+    pub fn mot_line(&self, frame: u64) -> String {
+        format!(
+            "{frame},{},{},{},{},{},1,1,{:.3}",
+            self.id + 1,
+            self.x + 1,
+            self.y + 1,
+            self.w,
+            self.h,
+            self.visibility()
+        )
+    }
+}
+
+/// A rendered frame and its ground truth.
+#[derive(Debug, Clone)]
+pub struct RenderedFrame {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// RGB8, row-major, tightly packed.
+    pub rgb: Vec<u8>,
+    /// Every elephant with at least one visible pixel, by id.
+    pub gt: Vec<GtBox>,
+}
+
+/// Keeps each elephant's place in its stride from how far it has walked.
+#[derive(Debug, Clone, Default)]
+pub struct GaitTracker {
+    phases: std::collections::BTreeMap<u32, f32>,
+}
+
+impl GaitTracker {
+    /// Advance elephant `id` by `speed_m_s` for `dt_s` with stride `stride_m`; its new phase.
+    pub fn advance(&mut self, id: u32, speed_m_s: f32, dt_s: f32, stride_m: f32) -> f32 {
+        let p = self.phases.entry(id).or_insert(0.0);
+        *p = (*p + std::f32::consts::TAU * speed_m_s * dt_s / stride_m).rem_euclid(std::f32::consts::TAU);
+        *p
+    }
+}
+
+/// A body part placed in the world for one frame, in the camera's terms.
+struct PlacedPart {
+    /// Maps camera-frame offsets into the part's unit-sphere space.
+    to_unit: Mat3,
+    /// The camera centre in unit-sphere space.
+    origin: Vec3,
+    /// `|origin|² − 1`.
+    c: f32,
+    /// Unit-sphere point → world normal (unnormalised).
+    normal: Mat3,
+    /// Unit-sphere point → body frame (for the skin texture).
+    body: Mat3,
+    body_center: Vec3,
+    /// Pixel box (clamped to `limit`), half-open.
+    x0: i32,
+    x1: i32,
+    y0: i32,
+    y1: i32,
+    part: BodyPart,
+}
+
+/// Renders frames of one world for one camera. Build once per run (the ground is baked here).
+pub struct SceneRenderer {
+    camera: PinholeCamera,
+    ground: Arc<GroundTexture>,
+    sensor: Sensor,
+    half_extents_m: Vec3,
+    skin: Vec<f32>,
+    scene: Vec<u8>,
+    depth: Vec<f32>,
+    ids: Vec<u16>,
+    own_depth: Vec<f32>,
+    own_part: Vec<u8>,
+}
+
+/// Side of the skin texture, texels (2 cm each).
+const SKIN_SIDE: usize = 128;
+const SKIN_TEXEL_M: f32 = 0.02;
+
+impl SceneRenderer {
+    /// A renderer for `config`'s camera over `world`, elephants of collision half extents
+    /// `elephant_half_extents_m`, for `seed` (streams `sim.camera.ground`, `sim.camera.noise`
+    /// and `sim.camera`).
+    pub fn new(
+        config: &CameraConfig,
+        world: &WorldConfig,
+        elephant_half_extents_m: [f32; 3],
+        seed: u64,
+    ) -> Self {
+        let rng = SeededRng::new(seed);
+        let ground = GroundTexture::bake(
+            config.ground_tile_px,
+            config.ground_texel_m,
+            &world.protected_area,
+            &mut rng.stream("sim.camera.ground"),
+        );
+        Self::with_ground(config, Arc::new(ground), elephant_half_extents_m, seed)
+    }
+
+    /// As [`new`](Self::new), sharing an already baked ground (e.g. between test cases).
+    pub fn with_ground(
+        config: &CameraConfig,
+        ground: Arc<GroundTexture>,
+        elephant_half_extents_m: [f32; 3],
+        seed: u64,
+    ) -> Self {
+        let rng = SeededRng::new(seed);
+        let camera = PinholeCamera::from_config(config);
+        let n = (camera.width * camera.height) as usize;
+        let skin = skin_texture(seed);
+        Self {
+            camera,
+            ground,
+            sensor: Sensor::new(config, rng.stream("sim.camera.noise"), rng.stream("sim.camera")),
+            half_extents_m: Vec3::from_array(elephant_half_extents_m),
+            skin,
+            scene: vec![0; n * 3],
+            depth: vec![f32::INFINITY; n],
+            ids: vec![0; n],
+            own_depth: Vec::new(),
+            own_part: Vec::new(),
+        }
+    }
+
+    /// The camera's intrinsics.
+    pub fn camera(&self) -> &PinholeCamera {
+        &self.camera
+    }
+
+    /// The baked ground (to share with another renderer).
+    pub fn ground(&self) -> Arc<GroundTexture> {
+        self.ground.clone()
+    }
+
+    /// Turn the sensor noise off (geometry tests) or on.
+    pub fn set_noise(&mut self, on: bool) {
+        self.sensor.noise = on;
+    }
+
+    /// Render frame `frame_id` of `scene` seen from `pose`.
+    pub fn render(&mut self, pose: &CameraPose, scene: &Scene, frame_id: u64) -> RenderedFrame {
+        let mut rgb = vec![0u8; self.scene.len()];
+        let gt = self.render_into(pose, scene, frame_id, &mut rgb);
+        RenderedFrame { width: self.camera.width, height: self.camera.height, rgb, gt }
+    }
+
+    /// As [`render`](Self::render), into `rgb` (`width · height · 3` bytes); returns the ground truth.
+    pub fn render_into(
+        &mut self,
+        pose: &CameraPose,
+        scene: &Scene,
+        frame_id: u64,
+        rgb: &mut [u8],
+    ) -> Vec<GtBox> {
+        assert_eq!(rgb.len(), self.scene.len(), "rgb buffer of the wrong size");
+        let light = &scene.lighting;
+        self.draw_ground(pose);
+        let mut elephants: Vec<ElephantPose> = scene.elephants.to_vec();
+        elephants.sort_by_key(|e| e.id);
+        let bodies: Vec<Vec<PlacedPart>> = elephants.iter().map(|e| self.place(pose, e)).collect();
+        if light.sun_dir.z > 0.03 && light.direct > 0.0 {
+            for e in &elephants {
+                self.draw_shadow(pose, e, light);
+            }
+        }
+        self.depth.fill(f32::INFINITY);
+        self.ids.fill(0);
+        let mut unoccluded = Vec::with_capacity(elephants.len());
+        for (index, parts) in bodies.iter().enumerate() {
+            unoccluded.push(self.draw_body(parts, index as u16 + 1, light));
+        }
+        for m in scene.markers {
+            self.draw_marker(pose, m);
+        }
+        let gt = self.ground_truth(&elephants, &bodies, &unoccluded);
+        let row = self.camera.width as usize * 3;
+        self.sensor.expose(&self.scene, rgb, row, light.horizontal(), frame_id);
+        gt
+    }
+
+    /// World ray (camera z = 1) through the centre of pixel `(i, j)`.
+    fn ray(&self, r: &Mat3, i: f32, j: f32) -> Vec3 {
+        *r * self.camera.ray_camera(Vec2::new(i + 0.5, j + 0.5))
+    }
+
+    fn draw_ground(&mut self, pose: &CameraPose) {
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let r = Mat3::from_quat(pose.rotation);
+        let step = r.x_axis / self.camera.focal_px;
+        let c = pose.position_m;
+        let g = &*self.ground;
+        let texel = g.texel_m;
+        let hit = |d: Vec3| -> Option<Vec2> {
+            (d.z < -1e-6 && c.z > 0.0).then(|| {
+                let t = -c.z / d.z;
+                Vec2::new(c.x + t * d.x, c.y + t * d.y)
+            })
+        };
+        let farm = &g.farm;
+        let farm_max = farm.origin_m + Vec2::new(farm.cols as f32, farm.rows as f32) * farm.cell_m;
+        for j in 0..h {
+            let d0 = self.ray(&r, 0.0, j as f32);
+            let d1 = d0 + step * (w as f32 - 1.0);
+            let out = &mut self.scene[j * w * 3..(j + 1) * w * 3];
+            let (Some(g0), Some(g1)) = (hit(d0), hit(d1)) else {
+                // The horizon is in this row: per pixel, ground or sky.
+                for (i, px) in out.chunks_exact_mut(3).enumerate() {
+                    let d = d0 + step * i as f32;
+                    let colour = match hit(d) {
+                        Some(p) => sample_ground(g, p, ground_level(g, d, c, step), farm.contains(p.x, p.y)),
+                        None => sky(d),
+                    };
+                    px.copy_from_slice(&colour.map(|v| v.clamp(0.0, 255.0) as u8));
+                }
+                continue;
+            };
+            // Ground-sample distance at the row's ends (its largest): one mip level per row.
+            let level = ground_level(g, d0, c, step).max(ground_level(g, d1, c, step));
+            let tex_scale = 1.0 / (texel * (1u32 << level) as f32);
+            // A row of the image is a straight segment on the ground: test the farm only if
+            // the segment's box meets the farm's.
+            let (lo, hi) = (g0.min(g1), g0.max(g1));
+            let near_farm = hi.x >= farm.origin_m.x
+                && hi.y >= farm.origin_m.y
+                && lo.x <= farm_max.x
+                && lo.y <= farm_max.y;
+            let crop_level = level.min(g.crops.level_count() - 1);
+            let mut d = d0;
+            let mut span_gain = (0.0f32, 0.0f32);
+            for (i, px) in out.chunks_exact_mut(3).enumerate() {
+                let t = -c.z / d.z;
+                let (x, y) = (c.x + t * d.x, c.y + t * d.y);
+                // The modulation is smooth: evaluate it every 8 pixels and interpolate.
+                if i % 8 == 0 {
+                    let a = g.macro_at(x, y);
+                    let dn = d + step * 8.0;
+                    let tn = -c.z / dn.z.min(-1e-6);
+                    let b = g.macro_at(c.x + tn * dn.x, c.y + tn * dn.y);
+                    span_gain = (a, (b - a) / 8.0);
+                }
+                let gain = span_gain.0 + span_gain.1 * (i % 8) as f32;
+                let rgb = if near_farm && farm.contains(x, y) {
+                    g.crops.bilinear(crop_level, x * tex_scale, y * tex_scale)
+                } else {
+                    g.savanna.bilinear(level, x * tex_scale, y * tex_scale)
+                };
+                px[0] = (rgb[0] * gain).min(255.0) as u8;
+                px[1] = (rgb[1] * gain).min(255.0) as u8;
+                px[2] = (rgb[2] * gain).min(255.0) as u8;
+                d += step;
+            }
+        }
+    }
+
+    /// Each body part in camera terms, with its pixel box.
+    fn place(&self, pose: &CameraPose, e: &ElephantPose) -> Vec<PlacedPart> {
+        let (w, h) = (self.camera.width as i32, self.camera.height as i32);
+        let world_from_body = Mat3::from_rotation_z(e.yaw_rad);
+        let cam_from_world = Mat3::from_quat(pose.rotation.inverse());
+        body_parts(self.half_extents_m, e.gait_phase_rad, swing_for_speed(e.speed_m_s))
+            .into_iter()
+            .filter_map(|p: Ellipsoid| {
+                let axes_world = world_from_body * p.axes;
+                let center_world = e.position_m + world_from_body * p.center;
+                let axes_cam = cam_from_world * axes_world;
+                let center_cam = cam_from_world * (center_world - pose.position_m);
+                let to_unit = axes_cam.inverse();
+                let origin = -(to_unit * center_cam);
+                let c = origin.length_squared() - 1.0;
+                if c <= 0.0 || !to_unit.is_finite() {
+                    return None; // the camera is inside this part: not drawn
+                }
+                // Pixel box: the projected corners of the part's bounding parallelepiped.
+                let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+                let mut behind = false;
+                for k in 0..8 {
+                    let s = Vec3::new(
+                        if k & 1 == 0 { -1.0 } else { 1.0 },
+                        if k & 2 == 0 { -1.0 } else { 1.0 },
+                        if k & 4 == 0 { -1.0 } else { 1.0 },
+                    );
+                    let q = center_cam + axes_cam * s;
+                    match self.camera.project_camera(q) {
+                        Some(px) if q.z > 0.05 => {
+                            lo = lo.min(px);
+                            hi = hi.max(px);
+                        }
+                        _ => behind = true,
+                    }
+                }
+                // Wholly behind the camera: nothing to draw (the corners bound the part).
+                if (0..8).all(|k| {
+                    let s = Vec3::new(
+                        if k & 1 == 0 { -1.0 } else { 1.0 },
+                        if k & 2 == 0 { -1.0 } else { 1.0 },
+                        if k & 4 == 0 { -1.0 } else { 1.0 },
+                    );
+                    (center_cam + axes_cam * s).z <= 0.0
+                }) {
+                    return None;
+                }
+                // Beyond the frame the box is searched up to one frame away (for visibility).
+                let (x0, y0, x1, y1) = if behind {
+                    (-w, -h, 2 * w, 2 * h)
+                } else {
+                    (
+                        (lo.x.floor() as i32).clamp(-w, 2 * w),
+                        (lo.y.floor() as i32).clamp(-h, 2 * h),
+                        (hi.x.ceil() as i32 + 1).clamp(-w, 2 * w),
+                        (hi.y.ceil() as i32 + 1).clamp(-h, 2 * h),
+                    )
+                };
+                Some(PlacedPart {
+                    to_unit,
+                    origin,
+                    c,
+                    normal: axes_world.inverse().transpose(),
+                    body: p.axes,
+                    body_center: p.center,
+                    x0,
+                    x1,
+                    y0,
+                    y1,
+                    part: p.part,
+                })
+            })
+            .collect()
+    }
+
+    /// Draw one elephant into the z-buffer; returns its unoccluded pixel count.
+    fn draw_body(&mut self, parts: &[PlacedPart], id: u16, light: &Lighting) -> u32 {
+        if parts.is_empty() {
+            return 0;
+        }
+        let x0 = parts.iter().map(|p| p.x0).min().unwrap_or(0);
+        let x1 = parts.iter().map(|p| p.x1).max().unwrap_or(0);
+        let y0 = parts.iter().map(|p| p.y0).min().unwrap_or(0);
+        let y1 = parts.iter().map(|p| p.y1).max().unwrap_or(0);
+        let (bw, bh) = ((x1 - x0).max(0) as usize, (y1 - y0).max(0) as usize);
+        self.own_depth.clear();
+        self.own_depth.resize(bw * bh, f32::INFINITY);
+        self.own_part.clear();
+        self.own_part.resize(bw * bh, 0);
+        let (f, pp) = (self.camera.focal_px, self.camera.principal_px);
+        for (k, p) in parts.iter().enumerate() {
+            let step = p.to_unit.x_axis / f;
+            for y in p.y0..p.y1 {
+                let b = (y as f32 + 0.5 - pp.y) / f;
+                let a = (p.x0 as f32 + 0.5 - pp.x) / f;
+                let mut d = p.to_unit * Vec3::new(a, b, 1.0);
+                let row = (y - y0) as usize * bw;
+                for x in p.x0..p.x1 {
+                    let qa = d.length_squared();
+                    let qb = p.origin.dot(d);
+                    let disc = qb * qb - qa * p.c;
+                    if disc >= 0.0 {
+                        let t = (-qb - disc.sqrt()) / qa;
+                        let i = row + (x - x0) as usize;
+                        if t > 0.0 && t < self.own_depth[i] {
+                            self.own_depth[i] = t;
+                            self.own_part[i] = k as u8;
+                        }
+                    }
+                    d += step;
+                }
+            }
+        }
+        // Resolve against the other elephants and shade the winners.
+        let (w, h) = (self.camera.width as i32, self.camera.height as i32);
+        let horizontal = light.horizontal().max(1e-9);
+        let mut count = 0u32;
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let i = (y - y0) as usize * bw + (x - x0) as usize;
+                let t = self.own_depth[i];
+                if !t.is_finite() {
+                    continue;
+                }
+                count += 1;
+                if x < 0 || y < 0 || x >= w || y >= h {
+                    continue;
+                }
+                let pi = (y * w + x) as usize;
+                if t >= self.depth[pi] {
+                    continue;
+                }
+                self.depth[pi] = t;
+                self.ids[pi] = id;
+                let p = &parts[self.own_part[i] as usize];
+                let cam_ray = Vec3::new((x as f32 + 0.5 - pp.x) / f, (y as f32 + 0.5 - pp.y) / f, 1.0);
+                let s = p.origin + t * (p.to_unit * cam_ray);
+                let n = (p.normal * s).normalize_or_zero();
+                let direct = light.direct * n.dot(light.sun_dir).max(0.0);
+                let sky = light.sky * (0.6 + 0.4 * n.z);
+                let shade = (direct + sky) / horizontal;
+                let q = p.body_center + p.body * s;
+                let skin = self.skin_at(q.x + 0.6 * q.y, q.z + 0.6 * q.y);
+                let albedo = p.part.albedo();
+                let out = &mut self.scene[pi * 3..pi * 3 + 3];
+                for c in 0..3 {
+                    out[c] = (albedo[c] * skin * shade).clamp(0.0, 255.0) as u8;
+                }
+            }
+        }
+        count
+    }
+
+    fn skin_at(&self, u_m: f32, v_m: f32) -> f32 {
+        let m = SKIN_SIDE as i32 - 1;
+        let x = (u_m / SKIN_TEXEL_M) as i32 & m;
+        let y = (v_m / SKIN_TEXEL_M) as i32 & m;
+        self.skin[y as usize * SKIN_SIDE + x as usize]
+    }
+
+    /// Darken the ground where the sun's rays pass through the torso or head.
+    fn draw_shadow(&mut self, pose: &CameraPose, e: &ElephantPose, light: &Lighting) {
+        let world_from_body = Mat3::from_rotation_z(e.yaw_rad);
+        let casters: Vec<(Mat3, Vec3)> =
+            body_parts(self.half_extents_m, e.gait_phase_rad, swing_for_speed(e.speed_m_s))
+                .into_iter()
+                .take(2) // torso and head
+                .map(|p| ((world_from_body * p.axes).inverse(), e.position_m + world_from_body * p.center))
+                .collect();
+        // Ground region: the caster's box pushed along the sun onto z = 0.
+        let sun = light.sun_dir;
+        let reach = self.half_extents_m.max_element() * 1.2;
+        let top = e.position_m.z + self.half_extents_m.z;
+        let run = Vec2::new(sun.x, sun.y) / sun.z * top;
+        let base = Vec2::new(e.position_m.x, e.position_m.y);
+        let mut lo = Vec2::splat(f32::INFINITY);
+        let mut hi = Vec2::splat(f32::NEG_INFINITY);
+        let (w, h) = (self.camera.width as i32, self.camera.height as i32);
+        for corner in [base - run, base] {
+            for (dx, dy) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
+                let g = corner + Vec2::new(dx, dy) * reach;
+                match pose.project(&self.camera, g.extend(0.0)) {
+                    Some(px) => {
+                        lo = lo.min(px);
+                        hi = hi.max(px);
+                    }
+                    None => return, // near the camera's plane: skip the blob
+                }
+            }
+        }
+        let x0 = (lo.x.floor() as i32).clamp(0, w);
+        let x1 = (hi.x.ceil() as i32 + 1).clamp(0, w);
+        let y0 = (lo.y.floor() as i32).clamp(0, h);
+        let y1 = (hi.y.ceil() as i32 + 1).clamp(0, h);
+        let r = Mat3::from_quat(pose.rotation);
+        let c = pose.position_m;
+        let shadowed = light.sky / light.horizontal().max(1e-9);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let d = self.ray(&r, x as f32, y as f32);
+                if d.z >= -1e-6 {
+                    continue;
+                }
+                let t = -c.z / d.z;
+                let g = Vec3::new(c.x + t * d.x, c.y + t * d.y, 0.0);
+                // How deep inside the shadow: the ray toward the sun against each caster.
+                let mut depth = 0.0f32;
+                for (to_unit, center) in &casters {
+                    let o = *to_unit * (g - *center);
+                    let dir = *to_unit * sun;
+                    let qa = dir.length_squared();
+                    let qb = o.dot(dir);
+                    let miss2 = o.length_squared() - qb * qb / qa; // squared distance of the ray from the centre
+                    if qb < 0.0 {
+                        depth = depth.max(((1.0 - miss2) * 4.0).clamp(0.0, 1.0));
+                    }
+                }
+                if depth > 0.0 {
+                    let k = 1.0 - depth * (1.0 - shadowed);
+                    let i = (y * w + x) as usize * 3;
+                    for v in &mut self.scene[i..i + 3] {
+                        *v = (*v as f32 * k) as u8;
+                    }
+                }
+            }
+        }
+    }
+
+    fn draw_marker(&mut self, pose: &CameraPose, m: &Marker) {
+        let center = pose.to_camera(m.position_m);
+        let Some(px) = self.camera.project_camera(center) else { return };
+        let reach = (m.radius_m / center.z * self.camera.focal_px * 1.5 + 2.0).ceil() as i32;
+        let (w, h) = (self.camera.width as i32, self.camera.height as i32);
+        let (f, pp) = (self.camera.focal_px, self.camera.principal_px);
+        for y in (px.y as i32 - reach).max(0)..(px.y as i32 + reach).min(h) {
+            for x in (px.x as i32 - reach).max(0)..(px.x as i32 + reach).min(w) {
+                let d = Vec3::new((x as f32 + 0.5 - pp.x) / f, (y as f32 + 0.5 - pp.y) / f, 1.0);
+                // Ray through the pixel centre against the sphere.
+                let qa = d.length_squared();
+                let qb = d.dot(center);
+                let disc = qb * qb - qa * (center.length_squared() - m.radius_m * m.radius_m);
+                if disc >= 0.0 {
+                    let t = (qb - disc.sqrt()) / qa;
+                    let pi = (y * w + x) as usize;
+                    if t > 0.0 && t < self.depth[pi] {
+                        self.depth[pi] = t;
+                        self.scene[pi * 3..pi * 3 + 3].fill(255);
+                    }
+                }
+            }
+        }
+    }
+
+    fn ground_truth(
+        &self,
+        elephants: &[ElephantPose],
+        bodies: &[Vec<PlacedPart>],
+        unoccluded: &[u32],
+    ) -> Vec<GtBox> {
+        let (w, h) = (self.camera.width as i32, self.camera.height as i32);
+        let mut gt = Vec::new();
+        for (index, (e, parts)) in elephants.iter().zip(bodies).enumerate() {
+            let id = index as u16 + 1;
+            let x0 = parts.iter().map(|p| p.x0).min().unwrap_or(0).max(0);
+            let x1 = parts.iter().map(|p| p.x1).max().unwrap_or(0).min(w);
+            let y0 = parts.iter().map(|p| p.y0).min().unwrap_or(0).max(0);
+            let y1 = parts.iter().map(|p| p.y1).max().unwrap_or(0).min(h);
+            let (mut lo_x, mut lo_y, mut hi_x, mut hi_y, mut n) = (i32::MAX, i32::MAX, -1, -1, 0u32);
+            for y in y0..y1 {
+                let row = &self.ids[(y * w) as usize..((y + 1) * w) as usize];
+                for x in x0..x1 {
+                    if row[x as usize] == id {
+                        n += 1;
+                        lo_x = lo_x.min(x);
+                        hi_x = hi_x.max(x);
+                        lo_y = lo_y.min(y);
+                        hi_y = hi_y.max(y);
+                    }
+                }
+            }
+            if n > 0 {
+                gt.push(GtBox {
+                    id: e.id,
+                    x: lo_x as u32,
+                    y: lo_y as u32,
+                    w: (hi_x - lo_x + 1) as u32,
+                    h: (hi_y - lo_y + 1) as u32,
+                    visible_px: n,
+                    unoccluded_px: unoccluded[index].max(n),
+                });
+            }
+        }
+        gt
+    }
+
+    /// The elephant id seen at pixel `(x, y)` in the latest frame, if any.
+    pub fn id_at(&self, x: u32, y: u32, elephants: &[ElephantPose]) -> Option<u32> {
+        let mut sorted: Vec<u32> = elephants.iter().map(|e| e.id).collect();
+        sorted.sort_unstable();
+        let k = *self.ids.get((y * self.camera.width + x) as usize)?;
+        (k > 0).then(|| sorted[k as usize - 1])
+    }
+}
+
+/// Mip level for ground points along ray `d` from `c`: log2 of the ground-sample distance over
+/// the texel size (the larger of the along-row and across-row distance).
+fn ground_level(g: &GroundTexture, d: Vec3, c: Vec3, step: Vec3) -> usize {
+    let t = -c.z / d.z;
+    // Across the row: a pixel step moves the ray by |step|; perpendicular, by the same amount.
+    // The footprint is stretched by the obliquity 1/|cos(incidence)|.
+    let cos_inc = (-d.z / d.length()).max(0.05);
+    let gsd = t * step.length() / cos_inc;
+    let level = (gsd / g.texel_m).max(1.0).log2().round() as usize;
+    level.min(g.savanna.level_count() - 1)
+}
+
+fn sample_ground(g: &GroundTexture, p: Vec2, level: usize, in_farm: bool) -> [f32; 3] {
+    let (tex, level): (&MipTexture, usize) =
+        if in_farm { (&g.crops, level.min(g.crops.level_count() - 1)) } else { (&g.savanna, level) };
+    let s = 1.0 / (g.texel_m * (1u32 << level) as f32);
+    let gain = g.macro_at(p.x, p.y);
+    tex.bilinear(level, p.x * s, p.y * s).map(|v| v * gain)
+}
+
+/// Hazy tropical sky: pale at the horizon, bluer above (camera codes at daylight exposure).
+fn sky(d: Vec3) -> [f32; 3] {
+    let up = (d.z / d.length()).clamp(0.0, 1.0);
+    [200.0 - 90.0 * up, 210.0 - 60.0 * up, 220.0 - 10.0 * up]
+}
+
+/// Skin: fine wrinkles (stretched noise) over blotches of dust, gain around 1.
+fn skin_texture(seed: u64) -> Vec<f32> {
+    let mut out = Vec::with_capacity(SKIN_SIDE * SKIN_SIDE);
+    let hash = |x: u64, y: u64, salt: u64| -> f32 {
+        let mut z = x.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ salt;
+        z = (z ^ (z >> 31)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z ^= z >> 29;
+        (z >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let n = SKIN_SIDE as u64;
+    for y in 0..n {
+        for x in 0..n {
+            let blotch = hash(x / 16, y / 16, seed ^ 1) * 0.5 + hash(x / 8, y / 8, seed ^ 2) * 0.5;
+            // Wrinkles: thin dark lines every few texels, wavy.
+            let wave = ((y as f32 * 0.9 + 3.0 * (x as f32 * 0.15).sin()) % 5.0) / 5.0;
+            let wrinkle = if wave < 0.2 { 0.75 } else { 1.0 };
+            out.push((0.85 + 0.3 * blotch) * wrinkle * (0.92 + 0.16 * hash(x, y, seed ^ 3)));
+        }
+    }
+    out
+}
