@@ -7,7 +7,7 @@ use ehc_core::EhcCorePlugin;
 use ehc_flight::FlightEnvelopePlugin;
 use ehc_gps::GpsPlugin;
 use ehc_mission::{GroundBasePlugin, ScriptedMissionPlugin};
-use ehc_sim::{SimPlugin, SimTagsPlugin};
+use ehc_sim::{SimCameraPlugin, SimPlugin, SimTagsPlugin};
 use ehc_tag_radio::{TagKey, TagRadioPlugin};
 
 use crate::config::EhcConfig;
@@ -82,6 +82,10 @@ fn add_sim_backend(app: &mut App, cfg: &EhcConfig) {
             start_unix_s: cfg.sim.start_unix_s,
         })
         .add_plugins(RunRecorderPlugin);
+    // The camera renders a frame per step: only when asked for (`[sim.camera] enabled`).
+    if cfg.sim.camera.enabled {
+        app.add_plugins(SimCameraPlugin { camera: cfg.sim.camera.clone() });
+    }
     app.finish();
     app.cleanup();
 }

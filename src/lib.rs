@@ -9,10 +9,12 @@
 //! * [`record`] — outcome metrics and `trajectories.csv` from the simulator's ground truth.
 //! * [`report`] — `report.json`.
 //! * [`plot`] — `map.png`.
+//! * [`render`] — `ehc render`: the simulated camera's frames and ground truth, MOTChallenge layout.
 //! * [`run`] — [`run::Simulation`] (step it yourself, as tests do) and [`run::run_scenario`].
 pub mod app;
 pub mod config;
 pub mod plot;
 pub mod record;
+pub mod render;
 pub mod report;
 pub mod run;

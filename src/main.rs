@@ -60,6 +60,34 @@ enum Command {
         #[arg(long, value_name = "RESULT.txt")]
         out: PathBuf,
     },
+    /// Render what the drone's camera sees: PNG frames and ground truth in MOTChallenge layout
+    /// (DIR/img1/000001.png..., DIR/gt/gt.txt, DIR/seqinfo.ini).
+    Render {
+        /// Scenario file, overlaid on the base configuration [default: configs/scenarios/camera.toml]
+        #[arg(long, value_name = "FILE")]
+        scenario: Option<PathBuf>,
+        /// Base configuration with every parameter [default: configs/default.toml]
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Seed of every random stream (overrides the scenario's `core.seed`)
+        #[arg(long, value_name = "N")]
+        seed: Option<u64>,
+        /// Frames to render, at `sim.camera.frame_rate_hz`
+        #[arg(long, value_name = "N")]
+        frames: u32,
+        /// Simulated seconds to fly before the first frame
+        #[arg(long, value_name = "S", default_value_t = 0.0)]
+        skip: f64,
+        /// Output directory (created if missing); not needed with --bench
+        #[arg(long, value_name = "DIR", required_unless_present = "bench")]
+        out: Option<PathBuf>,
+        /// Also write the frames with ground-truth boxes drawn, in DIR/overlay/
+        #[arg(long)]
+        overlay: bool,
+        /// Benchmark: render without writing files, print milliseconds per frame (one core)
+        #[arg(long)]
+        bench: bool,
+    },
     /// Print the elephant collar's power budget and battery life for a duty cycle.
     TagBudget {
         /// Configuration to read `[sim.tags]` from [default: configs/default.toml]
@@ -154,6 +182,40 @@ fn run(cli: Cli) -> Result<()> {
                 results.iter().map(|r| r.id).collect::<std::collections::BTreeSet<_>>().len(),
                 out.display()
             );
+            Ok(())
+        }
+        Command::Render { scenario, config, seed, frames, skip, out, overlay, bench } => {
+            let base = config.unwrap_or_else(default_config_path);
+            let scenario =
+                scenario.unwrap_or_else(|| ehc::config::project_root().join("configs/scenarios/camera.toml"));
+            let mut cfg = load(&base, Some(&scenario))?;
+            if let Some(seed) = seed {
+                cfg.core.seed = seed;
+            }
+            let options = ehc::render::RenderOptions {
+                frames,
+                skip_s: skip,
+                out_dir: if bench { None } else { out },
+                overlay: overlay && !bench,
+            };
+            let s = ehc::render::render_sequence(&cfg, &options)?;
+            let mut ms = s.render_ms.clone();
+            ms.sort_by(f64::total_cmp);
+            let mean = ms.iter().sum::<f64>() / ms.len() as f64;
+            println!(
+                "{} frames {}x{}, {} ground-truth boxes; ground baked in {:.2} s",
+                s.frames, cfg.sim.camera.width_px, cfg.sim.camera.height_px, s.boxes, s.bake_s
+            );
+            println!(
+                "render time per frame (one core): median {:.2} ms, mean {:.2} ms, min {:.2} ms, max {:.2} ms",
+                ms[ms.len() / 2],
+                mean,
+                ms[0],
+                ms[ms.len() - 1]
+            );
+            for f in &s.files {
+                println!("wrote {}", f.display());
+            }
             Ok(())
         }
         Command::TagBudget { config, scenario, awake_hours, report_rate } => {

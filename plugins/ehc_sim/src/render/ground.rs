@@ -84,10 +84,54 @@ impl MipTexture {
         out
     }
 
+    /// Bilinear sample of `level` at texel coordinates `(u, v)` of that level (wrapping), on
+    /// packed texels with 8-bit weights (two channels per multiply): the renderer's hot path.
+    #[inline(always)]
+    pub fn bilinear_packed(&self, level: usize, u: f32, v: f32) -> u32 {
+        let tex = &self.levels[level];
+        let side = self.side >> level;
+        let mask = side as i32 - 1;
+        let shift = side.trailing_zeros();
+        let fu = floor_i32(u * 256.0 - 128.0);
+        let fv = floor_i32(v * 256.0 - 128.0);
+        let (wu, wv) = ((fu & 255) as u32, (fv & 255) as u32);
+        let (x0, y0) = ((fu >> 8) & mask, (fv >> 8) & mask);
+        let (x1, y1) = ((x0 + 1) & mask, (y0 + 1) & mask);
+        let row0 = (y0 << shift) as usize;
+        let row1 = (y1 << shift) as usize;
+        let top = lerp_packed(tex[row0 + x0 as usize], tex[row0 + x1 as usize], wu);
+        let bottom = lerp_packed(tex[row1 + x0 as usize], tex[row1 + x1 as usize], wu);
+        lerp_packed(top, bottom, wv)
+    }
+
     /// Number of mip levels.
     pub fn level_count(&self) -> usize {
         self.levels.len()
     }
+}
+
+/// `floor(x)` as an integer without a libm call (x86-64's baseline has no rounding instruction).
+#[inline(always)]
+pub fn floor_i32(x: f32) -> i32 {
+    let i = x as i32;
+    i - i32::from((i as f32) > x)
+}
+
+/// `a + (b − a)·w/256` on each 8-bit channel of packed texels, `w` in 0..=256.
+#[inline(always)]
+pub fn lerp_packed(a: u32, b: u32, w: u32) -> u32 {
+    let iw = 256 - w;
+    let rb = (((a & 0x00FF_00FF) * iw + (b & 0x00FF_00FF) * w) >> 8) & 0x00FF_00FF;
+    let g = ((((a >> 8) & 0x00FF_00FF) * iw + ((b >> 8) & 0x00FF_00FF) * w) >> 8) & 0x00FF_00FF;
+    rb | (g << 8)
+}
+
+/// Each 8-bit channel of `t` times `gain/256`, `gain` in 0..=256.
+#[inline(always)]
+pub fn scale_packed(t: u32, gain: u32) -> u32 {
+    let rb = (((t & 0x00FF_00FF) * gain) >> 8) & 0x00FF_00FF;
+    let g = ((((t >> 8) & 0x00FF_00FF) * gain) >> 8) & 0x00FF_00FF;
+    rb | (g << 8)
 }
 
 /// Periodic value noise on a `period × period` lattice, smooth (smoothstep) between lattice
@@ -141,6 +185,9 @@ fn smooth(e0: f32, e1: f32, x: f32) -> f32 {
     t * t * (3.0 - 2.0 * t)
 }
 
+/// The tiles are baked brighter by this, the inverse of the modulation's mean gain.
+const MACRO_MEAN_INV: f32 = 1.2;
+
 // Colours are camera codes (0–255) at full daylight exposure. Laterite soil of the dry zone is
 // red-brown; dry-season grass straw to olive; bushes and tree crowns dark olive green.
 const SOIL: [f32; 3] = [150.0, 104.0, 74.0];
@@ -178,12 +225,14 @@ pub struct FarmMask {
     pub origin_m: Vec2,
     /// Cell size, metres.
     pub cell_m: f32,
+    inv_cell: f32,
     /// Cells east, north.
     pub cols: u32,
     /// Cells north.
     pub rows: u32,
-    /// 1 inside, 0 outside, row-major from the south-west.
+    /// 1 inside, 0 outside, 2 on the boundary (tested exactly), row-major from the south-west.
     pub inside: Vec<u8>,
+    area: ProtectedArea,
 }
 
 impl FarmMask {
@@ -208,21 +257,28 @@ impl FarmMask {
         for r in 0..rows {
             for c in 0..cols {
                 let p = min + (Vec2::new(c as f32, r as f32) + 0.5) * cell_m;
-                inside[(r * cols + c) as usize] = u8::from(area.contains(p));
+                let d = area.signed_distance(p);
+                // Cells the boundary may cross (centre within a half diagonal) are tested exactly.
+                inside[(r * cols + c) as usize] =
+                    if d.abs() <= cell_m * 0.75 { 2 } else { u8::from(d < 0.0) };
             }
         }
-        Self { origin_m: min, cell_m, cols, rows, inside }
+        Self { origin_m: min, cell_m, inv_cell: 1.0 / cell_m, cols, rows, inside, area: area.clone() }
     }
 
     /// Whether ground point `(x, y)` is inside.
     #[inline(always)]
     pub fn contains(&self, x: f32, y: f32) -> bool {
-        let c = ((x - self.origin_m.x) / self.cell_m).floor();
-        let r = ((y - self.origin_m.y) / self.cell_m).floor();
+        let c = (x - self.origin_m.x) * self.inv_cell;
+        let r = (y - self.origin_m.y) * self.inv_cell;
         if c < 0.0 || r < 0.0 || c >= self.cols as f32 || r >= self.rows as f32 {
             return false;
         }
-        self.inside[(r as u32 * self.cols + c as u32) as usize] != 0
+        match self.inside[(r as u32 * self.cols + c as u32) as usize] {
+            0 => false,
+            1 => true,
+            _ => self.area.contains(Vec2::new(x, y)),
+        }
     }
 }
 
@@ -255,7 +311,7 @@ impl GroundTexture {
                 let soil = mix(SOIL, BARE, smooth(0.3, 0.15, patch));
                 let base = mix(soil, grass, grass_cover);
                 // Grass tufts and soil grain: strong fine contrast (corner features).
-                let s = 0.72 + 0.56 * detail;
+                let s = (0.72 + 0.56 * detail) * MACRO_MEAN_INV;
                 savanna[(y * side + x) as usize] = pack(scale(base, s));
             }
         }
@@ -321,7 +377,7 @@ impl GroundTexture {
                 let leaf = smooth(0.55 + 0.2 * vigour, 0.2, across * (0.7 + 0.5 * along));
                 let soil = scale(FURROW, 0.8 + 0.4 * grain);
                 let plant = scale(CROP, 0.75 + 0.5 * grain * (0.6 + 0.6 * vigour));
-                crops[(y * crop_side + x) as usize] = pack(mix(soil, plant, leaf));
+                crops[(y * crop_side + x) as usize] = pack(scale(mix(soil, plant, leaf), MACRO_MEAN_INV));
             }
         }
 
@@ -331,7 +387,8 @@ impl GroundTexture {
         for y in 0..macro_side {
             for x in 0..macro_side {
                 let n = fbm(x as f32, y as f32, macro_side, 8, 4, 0.55, salt ^ 0x33);
-                macro_gain.push(0.8 + 0.4 * n);
+                // 0.67–1.0 (the tiles are baked 1.2× brighter): a ±20% swing around 1.
+                macro_gain.push(0.667 + 0.333 * n);
             }
         }
         Self {
@@ -349,10 +406,10 @@ impl GroundTexture {
     #[inline(always)]
     pub fn macro_at(&self, x: f32, y: f32) -> f32 {
         let (u, v) = (x / self.macro_cell_m, y / self.macro_cell_m);
-        let (fu, fv) = (u.floor(), v.floor());
-        let (wu, wv) = (u - fu, v - fv);
+        let (fu, fv) = (floor_i32(u), floor_i32(v));
+        let (wu, wv) = (u - fu as f32, v - fv as f32);
         let m = self.macro_side as i32 - 1;
-        let (x0, y0) = (fu as i32 & m, fv as i32 & m);
+        let (x0, y0) = (fu & m, fv & m);
         let (x1, y1) = ((x0 + 1) & m, (y0 + 1) & m);
         let s = self.macro_side as usize;
         let g = |x: i32, y: i32| self.macro_gain[y as usize * s + x as usize];
@@ -388,9 +445,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         for _ in 0..500 {
             let p = Vec2::new(rng.random::<f32>() * 60.0 - 10.0, rng.random::<f32>() * 60.0 - 10.0);
-            if area.signed_distance(p).abs() > 1.0 {
-                assert_eq!(mask.contains(p.x, p.y), area.contains(p), "{p}");
-            }
+            assert_eq!(mask.contains(p.x, p.y), area.contains(p), "{p}");
         }
     }
 }

@@ -40,7 +40,7 @@ use ehc_core::world::WorldConfig;
 
 use crate::camera::{CameraConfig, CameraPose, Lighting, PinholeCamera};
 use elephant::{BodyPart, Ellipsoid, body_parts, swing_for_speed};
-use ground::{GroundTexture, MipTexture};
+use ground::{GroundTexture, MipTexture, scale_packed};
 use sensor::Sensor;
 
 /// One elephant as the camera needs it.
@@ -334,28 +334,30 @@ impl SceneRenderer {
                 && lo.x <= farm_max.x
                 && lo.y <= farm_max.y;
             let crop_level = level.min(g.crops.level_count() - 1);
+            let (savanna, crops) = (&g.savanna, &g.crops);
             let mut d = d0;
-            let mut span_gain = (0.0f32, 0.0f32);
+            let mut span = (0u32, 0i32);
             for (i, px) in out.chunks_exact_mut(3).enumerate() {
                 let t = -c.z / d.z;
                 let (x, y) = (c.x + t * d.x, c.y + t * d.y);
-                // The modulation is smooth: evaluate it every 8 pixels and interpolate.
+                // The modulation is smooth: evaluate it every 8 pixels and interpolate (8.8 fixed point).
                 if i % 8 == 0 {
                     let a = g.macro_at(x, y);
                     let dn = d + step * 8.0;
                     let tn = -c.z / dn.z.min(-1e-6);
                     let b = g.macro_at(c.x + tn * dn.x, c.y + tn * dn.y);
-                    span_gain = (a, (b - a) / 8.0);
+                    span = ((a * 65536.0) as u32, ((b - a) * 8192.0) as i32);
                 }
-                let gain = span_gain.0 + span_gain.1 * (i % 8) as f32;
-                let rgb = if near_farm && farm.contains(x, y) {
-                    g.crops.bilinear(crop_level, x * tex_scale, y * tex_scale)
+                let gain = (span.0 as i32 + span.1 * (i % 8) as i32) as u32 >> 8;
+                let texel = if near_farm && farm.contains(x, y) {
+                    crops.bilinear_packed(crop_level, x * tex_scale, y * tex_scale)
                 } else {
-                    g.savanna.bilinear(level, x * tex_scale, y * tex_scale)
+                    savanna.bilinear_packed(level, x * tex_scale, y * tex_scale)
                 };
-                px[0] = (rgb[0] * gain).min(255.0) as u8;
-                px[1] = (rgb[1] * gain).min(255.0) as u8;
-                px[2] = (rgb[2] * gain).min(255.0) as u8;
+                let t = scale_packed(texel, gain.min(256));
+                px[0] = t as u8;
+                px[1] = (t >> 8) as u8;
+                px[2] = (t >> 16) as u8;
                 d += step;
             }
         }
@@ -500,7 +502,8 @@ impl SceneRenderer {
                 let s = p.origin + t * (p.to_unit * cam_ray);
                 let n = (p.normal * s).normalize_or_zero();
                 let direct = light.direct * n.dot(light.sun_dir).max(0.0);
-                let sky = light.sky * (0.6 + 0.4 * n.z);
+                // Sky from above, light reflected by the ground (albedo ~0.25) from below.
+                let sky = light.sky * (0.6 + 0.4 * n.z) + 0.25 * horizontal * (0.5 - 0.5 * n.z);
                 let shade = (direct + sky) / horizontal;
                 let q = p.body_center + p.body * s;
                 let skin = self.skin_at(q.x + 0.6 * q.y, q.z + 0.6 * q.y);
