@@ -37,9 +37,9 @@ fn the_camera_publishes_one_frame_per_step_in_sense() {
     assert_eq!(ids, vec![0, 1, 2, 3]);
     let truth = sim.app.world().resource::<CameraTruth>();
     assert_eq!(truth.frame_id, 3);
-    // On the pad the camera is ~0.3 m up, under the drone's body.
+    // On the pad the camera is ~5 cm up: under the body, within the landing gear.
     let pose = truth.pose.expect("a frame was rendered");
-    assert!(pose.position_m.z > 0.05 && pose.position_m.z < 0.5, "{pose:?}");
+    assert!(pose.position_m.z > 0.02 && pose.position_m.z < 0.3, "{pose:?}");
 }
 
 #[test]
