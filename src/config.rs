@@ -93,6 +93,17 @@ impl Validate for EhcConfig {
         v.section("mission", &self.mission);
         v.section("sim", &self.sim);
         v.section("output", &self.output);
+        // The camera exposes on control steps: its period must be a whole number of them.
+        let steps = self.core.step_hz / self.sim.camera.frame_rate_hz;
+        if !(steps >= 1.0 - 1e-9 && (steps - steps.round()).abs() < 1e-6) {
+            v.fail(
+                "sim.camera.frame_rate_hz",
+                format!(
+                    "{} Hz is not core.step_hz ({} Hz) divided by a whole number",
+                    self.sim.camera.frame_rate_hz, self.core.step_hz
+                ),
+            );
+        }
     }
 }
 

@@ -95,3 +95,12 @@ fn render_rejects_bad_arguments_clearly() {
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("--frames") && !err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn a_camera_rate_that_does_not_divide_the_step_rate_is_rejected() {
+    let dir = common::temp_dir("camera-rate");
+    let path = dir.join("bad.toml");
+    std::fs::write(&path, "[sim.camera]\nframe_rate_hz = 7.0\n").unwrap();
+    let err = ehc::config::load(&ehc::config::default_config_path(), Some(&path)).unwrap_err().to_string();
+    assert!(err.contains("sim.camera.frame_rate_hz") && err.contains("bad.toml"), "{err}");
+}

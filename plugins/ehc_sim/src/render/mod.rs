@@ -410,9 +410,10 @@ impl SceneRenderer {
                 }) {
                     return None;
                 }
-                // Beyond the frame the box is searched up to one frame away (for visibility).
+                // Beyond the frame the box is searched up to one frame away (for visibility);
+                // a part reaching behind the camera is searched in the frame only.
                 let (x0, y0, x1, y1) = if behind {
-                    (-w, -h, 2 * w, 2 * h)
+                    (0, 0, w, h)
                 } else {
                     (
                         (lo.x.floor() as i32).clamp(-w, 2 * w),
