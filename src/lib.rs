@@ -10,11 +10,13 @@
 //! * [`report`] — `report.json`.
 //! * [`plot`] — `map.png`.
 //! * [`detect`] — `ehc detect` and `ehc bench detector`: the real network on an image or video.
+//! * [`render`] — `ehc render`: the simulated camera's frames and ground truth, MOTChallenge layout.
 //! * [`run`] — [`run::Simulation`] (step it yourself, as tests do) and [`run::run_scenario`].
 pub mod app;
 pub mod config;
 pub mod detect;
 pub mod plot;
 pub mod record;
+pub mod render;
 pub mod report;
 pub mod run;
