@@ -9,6 +9,7 @@ use ehc_gps::GpsPlugin;
 use ehc_mission::{GroundBasePlugin, ScriptedMissionPlugin};
 use ehc_sim::{SimPlugin, SimTagsPlugin};
 use ehc_tag_radio::{TagKey, TagRadioPlugin};
+use ehc_tracker::FlowTrackerPlugin;
 
 use crate::config::EhcConfig;
 use crate::record::RunRecorderPlugin;
@@ -23,6 +24,7 @@ impl EhcAutonomyPlugins<'_> {
         let cfg = self.0;
         app.add_plugins(TagRadioPlugin::new(cfg.tag_radio.clone()))
             .add_plugins(GpsPlugin::new(cfg.gps.clone()))
+            .add_plugins(FlowTrackerPlugin { config: cfg.tracker.clone() })
             .add_plugins(AssociationPlugin::new(cfg.association.clone()))
             .add_plugins(GroundBasePlugin(cfg.ground_base.clone()))
             .add_plugins(FlightEnvelopePlugin(cfg.flight.clone()))

@@ -10,6 +10,7 @@ use ehc_gps::GpsConfig;
 use ehc_mission::{GroundBaseConfig, MissionConfig};
 use ehc_sim::SimConfig;
 use ehc_tag_radio::TagRadioConfig;
+use ehc_tracker::FlowConfig;
 use serde::Deserialize;
 
 /// `[scenario]`: what this run is.
@@ -52,6 +53,8 @@ pub struct EhcConfig {
     pub gps: GpsConfig,
     /// `[ground_base]`.
     pub ground_base: GroundBaseConfig,
+    /// `[tracker]`.
+    pub tracker: FlowConfig,
     /// `[association]`.
     pub association: AssociationConfig,
     /// `[flight]`.
@@ -88,6 +91,7 @@ impl Validate for EhcConfig {
         v.section("tag_radio", &self.tag_radio);
         v.section("gps", &self.gps);
         v.section("ground_base", &self.ground_base);
+        v.section("tracker", &self.tracker);
         v.section("association", &self.association);
         v.section("flight", &self.flight);
         v.section("mission", &self.mission);

@@ -10,9 +10,11 @@
 //! * [`report`] — `report.json`.
 //! * [`plot`] — `map.png`.
 //! * [`run`] — [`run::Simulation`] (step it yourself, as tests do) and [`run::run_scenario`].
+//! * [`track`] — `ehc track --images`: the flow + association pipeline on an image sequence.
 pub mod app;
 pub mod config;
 pub mod plot;
 pub mod record;
 pub mod report;
 pub mod run;
+pub mod track;

@@ -42,7 +42,8 @@ enum Command {
         #[arg(long, value_name = "N", default_value_t = 3)]
         repeat: u32,
     },
-    /// Track MOTChallenge detections (Kalman + association) and write MOTChallenge results.
+    /// Track MOTChallenge detections and write MOTChallenge results: Kalman + association on the
+    /// detections alone, or, with --images, the full optical-flow pipeline on the frames.
     Track {
         /// Detections, MOTChallenge format (`frame,id,x,y,w,h,conf,...`, 1-based frames)
         #[arg(long, value_name = "DET.txt")]
@@ -50,10 +51,15 @@ enum Command {
         /// The sequence's seqinfo.ini (frame rate, length)
         #[arg(long, value_name = "seqinfo.ini")]
         seqinfo: PathBuf,
-        /// Frames of the sequence, for the optical-flow pipeline (not available yet)
+        /// Frames of the sequence for the optical-flow pipeline: its `img1/` folder, or the
+        /// sequence folder holding it (files `000001.jpg`, or seqinfo.ini's `imExt`)
         #[arg(long, value_name = "DIR")]
         images: Option<PathBuf>,
-        /// Configuration to read `[association]` from [default: configs/default.toml]
+        /// With --images: use the detections on every N-th frame only (1, 1+N, ...), flow in
+        /// between. 1 keeps MOT scores comparable; the drone's pipeline runs at 3
+        #[arg(long, value_name = "N", default_value_t = 1, requires = "images")]
+        detect_every: u32,
+        /// Configuration to read `[association]` and `[tracker]` from [default: configs/default.toml]
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
         /// Result file to write (`frame,id,x,y,w,h,conf,-1,-1,-1`)
@@ -133,18 +139,36 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Track { det, seqinfo, images, config, out } => {
+        Command::Track { det, seqinfo, images, detect_every, config, out } => {
             use ehc_association::mot;
-            if let Some(dir) = images {
-                anyhow::bail!(
-                    "--images {}: the optical-flow pipeline is not part of this build yet; run without --images for Kalman + association on the detections",
-                    dir.display()
-                );
-            }
             let cfg = load(&config.unwrap_or_else(default_config_path), None)?;
             let info = mot::read_seqinfo(&seqinfo)?;
             let detections = mot::read_detections(&det)?;
-            let results = mot::track_sequence(&detections, &info, &cfg.association);
+            let results = match images {
+                None => mot::track_sequence(&detections, &info, &cfg.association),
+                Some(dir) => {
+                    anyhow::ensure!(detect_every >= 1, "--detect-every must be at least 1, got 0");
+                    let mut sequence = ehc::track::open_sequence(&dir, &info)?;
+                    let (results, stats) = ehc::track::track_image_sequence(
+                        &mut sequence,
+                        &info,
+                        &detections,
+                        &cfg.association,
+                        &cfg.tracker,
+                        detect_every,
+                    )?;
+                    println!(
+                        "{} frames from {} (detections on {}, background homography on {}): {} boxes from detections, {} from flow",
+                        stats.frames,
+                        sequence.frames_dir().display(),
+                        stats.detection_frames,
+                        stats.homographies,
+                        stats.rows_from_detections,
+                        stats.rows_from_flow
+                    );
+                    results
+                }
+            };
             mot::write_results(&out, &results)?;
             println!(
                 "{} frames, {} detections -> {} track boxes, {} tracks; wrote {}",

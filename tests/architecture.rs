@@ -49,3 +49,39 @@ fn the_app_uses_the_simulator_only_as_a_backend() {
     assert!(deps.iter().any(|d| d == "bevy_rapier3d"));
     assert!(!deps.iter().any(|d| d == "ehc_mission"), "the simulator must not contain autonomy");
 }
+
+#[test]
+fn the_association_reads_flow_without_the_flow_tracker() {
+    // Flow arrives as an ehc_core message, so the association is reusable without OpenCV.
+    let deps = dependencies("ehc_association");
+    for banned in ["ehc_tracker", "opencv"] {
+        assert!(!deps.iter().any(|d| d == banned), "ehc_association depends on {banned}");
+    }
+}
+
+#[test]
+fn opencv_is_used_through_ehc_tracker_only() {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .args([
+            "tree",
+            "--offline",
+            "-p",
+            "ehc",
+            "-e",
+            "normal",
+            "--depth",
+            "1",
+            "--prefix",
+            "none",
+            "--format",
+            "{p}",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run cargo tree");
+    let text = String::from_utf8(out.stdout).unwrap();
+    let direct: Vec<&str> = text.lines().filter_map(|l| l.split_whitespace().next()).collect();
+    assert!(direct.contains(&"ehc_tracker"), "{direct:?}");
+    assert!(!direct.contains(&"opencv"), "the root crate must not use OpenCV directly: {direct:?}");
+}

@@ -166,3 +166,29 @@ fn track_errors_name_the_file() {
     let o = ehc(&["track", "--det", "nope.txt", "--seqinfo", seqinfo.to_str().unwrap(), "--out", "/tmp/x"]);
     assert_clean_failure(&o, &["nope.txt"]);
 }
+
+/// The detections-only path (MOT15 without images) must write exactly what it wrote when its
+/// README figures were measured (HOTA 37.05, MOTA 35.66, IDF1 49.27, IDSW 199 combined): the
+/// SHA-256 of each sequence's result file from that build's `track_mot`, default configuration.
+#[test]
+fn mot15_detections_only_results_are_unchanged() {
+    use ehc_association::{AssociationConfig, mot};
+    use sha2::{Digest, Sha256};
+    const EXPECTED: [(&str, &str); 6] = [
+        ("ADL-Rundle-8", "f65931b011757bff03c46aa38e5e9d16148dc81edbe69969a766a31e09cd88ca"),
+        ("ETH-Pedcross2", "16a6e9974fac022d9ccda4fcbe51e234b50e166a4f3be3a390e40c0a5134d925"),
+        ("ETH-Sunnyday", "2fec0fe19f82307572d001e2b38afa3d068d8e5b76ff6201f78ed316a5339e91"),
+        ("KITTI-17", "a05f7da776dfd9656539160563dfa1c2315e775bd422e5f093317015390a594f"),
+        ("TUD-Campus", "628f10f0b6f3b5cae90ca0f914f6ac1df3708935297132c0a249f29c11e9fd64"),
+        ("Venice-2", "40750b734cd0d0505f847782ebfd0d0f1c10a348cb724574ebef8947e8a0134d"),
+    ];
+    for (name, expected) in EXPECTED {
+        let seq = mot15(name);
+        let info = mot::read_seqinfo(&seq.join("seqinfo.ini")).unwrap();
+        let detections = mot::read_detections(&seq.join("det/det.txt")).unwrap();
+        let text =
+            mot::format_results(&mot::track_sequence(&detections, &info, &AssociationConfig::default()));
+        let digest: String = Sha256::digest(text.as_bytes()).iter().map(|b| format!("{b:02x}")).collect();
+        assert_eq!(digest, expected, "{name}: results differ from the evaluated build");
+    }
+}

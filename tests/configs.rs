@@ -32,3 +32,10 @@ fn association_defaults_in_the_file_are_the_evaluated_ones() {
     let cfg = load(&default_config_path(), None).unwrap();
     assert_eq!(cfg.association, ehc_association::AssociationConfig::default());
 }
+
+#[test]
+fn tracker_defaults_in_the_file_are_the_benchmarked_ones() {
+    // The speed and accuracy figures in the README were measured with `FlowConfig::default()`.
+    let cfg = load(&default_config_path(), None).unwrap();
+    assert_eq!(cfg.tracker, ehc_tracker::FlowConfig::default());
+}

@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod scene;
+
 use std::path::PathBuf;
 
 use bevy::prelude::*;

@@ -40,6 +40,13 @@ pub struct AssociationConfig {
     pub acceleration_std_per_extent: f64,
     /// Velocity standard deviation of a new track, per pixel of extent, 1/s.
     pub initial_velocity_std_per_extent: f64,
+    /// Measurement standard deviation of an optical-flow box, per pixel of box extent (width for
+    /// x, height for y). A flow box is the track's own previous box moved by a RANSAC fit of
+    /// dozens of tracked corners, so it is far more precise frame to frame than a detector's box
+    /// (on the synthetic tests the fit is within 0.1 px of the truth); its error is slow drift
+    /// on objects that are not rigid. 0.05 is DeepSORT's position std (h/20, Wojke et al. 2017),
+    /// a quarter of `measurement_std_per_extent`. Only used when flow measurements arrive.
+    pub flow_measurement_std_per_extent: f64,
 }
 
 impl Default for AssociationConfig {
@@ -56,6 +63,7 @@ impl Default for AssociationConfig {
             position_std_per_extent_sqrt_s: 0.3,
             acceleration_std_per_extent: 4.5,
             initial_velocity_std_per_extent: 2.0,
+            flow_measurement_std_per_extent: 0.05,
         }
     }
 }
@@ -69,6 +77,15 @@ impl AssociationConfig {
             position_std_per_extent_sqrt_s: self.position_std_per_extent_sqrt_s,
             acceleration_std_per_extent: self.acceleration_std_per_extent,
             initial_velocity_std_per_extent: self.initial_velocity_std_per_extent,
+        }
+    }
+
+    /// The filter's parameters for an optical-flow update: [`corner_noise`](Self::corner_noise)
+    /// with `flow_measurement_std_per_extent` as the measurement noise.
+    pub fn flow_corner_noise(&self) -> CornerNoise {
+        CornerNoise {
+            measurement_std_per_extent: self.flow_measurement_std_per_extent,
+            ..self.corner_noise()
         }
     }
 }
@@ -89,6 +106,7 @@ impl Validate for AssociationConfig {
         v.range("position_std_per_extent_sqrt_s", self.position_std_per_extent_sqrt_s, 0.0, 1e3);
         v.range("acceleration_std_per_extent", self.acceleration_std_per_extent, 0.0, 1e3);
         v.above("initial_velocity_std_per_extent", self.initial_velocity_std_per_extent, 0.0);
+        v.above("flow_measurement_std_per_extent", self.flow_measurement_std_per_extent, 0.0);
     }
 }
 
@@ -129,7 +147,7 @@ mod tests {
             "coupling_lambda = 0.5\nmin_detection_score = 0.2\nmin_birth_score = 0.5\nconfirm_hits = 2\nmax_age_frames = 9\n\
                gate_mahalanobis_sq = 9.4877\ngate_min_iou = 0.3\nmeasurement_std_per_extent = 0.1\n\
                position_std_per_extent_sqrt_s = 0.2\nacceleration_std_per_extent = 1.0\n\
-               initial_velocity_std_per_extent = 2.0\n",
+               initial_velocity_std_per_extent = 2.0\nflow_measurement_std_per_extent = 0.05\n",
         );
         let cfg: AssociationConfig = toml::from_str(&text).expect("valid config");
         assert_eq!(cfg.max_age_frames, 9);

@@ -6,19 +6,31 @@
 //! tracks' predictions by the Hungarian method ([`assignment`]) on the squared Mahalanobis
 //! distance, gated at the χ² 95% quantile for 4 degrees of freedom and at IoU ≥ 0.3; unmatched
 //! detections start tentative tracks, confirmed after a few hits and deleted after a few misses
-//! ([`tracker`], which documents the cost function). A background homography, when one is known,
-//! moves every track with the camera first ([`CornerKalman::warp_by_homography`]; the plugin
-//! passes none until the optical-flow crate supplies one). The logic is plain Rust ([`Tracker`]),
-//! usable without Bevy; [`mot`] runs it on MOTChallenge files for evaluation.
+//! ([`tracker`], which documents the cost function). Between detections the paper's pipeline
+//! (its figure, unrolled: optical flow on every frame, detection and association every N frames)
+//! feeds optical flow: when a frame's
+//! [`FlowMeasurements`](ehc_core::messages::FlowMeasurements) arrive, every track is first moved
+//! with the camera by their background homography ([`CornerKalman::warp_by_homography`]), then
+//! predicted, then each track that a detection did not match is updated with its flow box
+//! ([`Tracker::step_frame`]). Flow comes as an `ehc_core` message, so this crate works with any
+//! flow producer (`ehc_tracker` is one) or none. The logic is plain Rust ([`Tracker`]), usable
+//! without Bevy; [`mot`] runs it on MOTChallenge files for evaluation.
 //!
 //! # Reads
-//! - [`Detections`](ehc_core::messages::Detections) messages (from the detector, `Perceive`).
+//! - [`Detections`](ehc_core::messages::Detections) messages (from the detector, `Perceive`),
+//!   on the frames the detector ran on (every frame, or every N-th).
+//! - [`FlowMeasurements`](ehc_core::messages::FlowMeasurements) messages (from the optical-flow
+//!   tracker, `Perceive`), one per camera frame: the previous frame's tracks moved into this
+//!   frame, and the camera's motion. Optional: without them the plugin tracks detections alone.
+//!   A frame's detections and flow are paired by `frame_id` and must arrive in the same step.
 //! - [`ControlStep`](ehc_core::ControlStep) resource, if present: Δt of the first frame (later
 //!   frames use the difference of the messages' stamps).
 //!
 //! # Writes
-//! - [`Tracks`](ehc_core::messages::Tracks) messages, one per `Detections` message, with every
-//!   live track (tentative and confirmed; `source` is `Detection` or `Prediction`).
+//! - [`Tracks`](ehc_core::messages::Tracks) messages, one per camera frame with detections, flow
+//!   or both, in frame order, with every live track (tentative and confirmed): id, box, corner
+//!   covariance, age, and `source`: `Detection` (matched this frame), `Flow` (updated with its
+//!   flow box) or `Prediction` (neither).
 //! - [`AssociationState`] resource: the tracker and the last step's [`StepStats`].
 //! - [`AssociationConfig`] resource (inserted by the plugin).
 //!
@@ -39,6 +51,11 @@
 //! - `measurement_std_per_extent = 0.2`, `position_std_per_extent_sqrt_s = 0.3`,
 //!   `acceleration_std_per_extent = 4.5`, `initial_velocity_std_per_extent = 2.0`: noise as
 //!   fractions of the box's width (x) or height (y), see [`kalman`].
+//! - `flow_measurement_std_per_extent = 0.05`: the noise of an optical-flow box, a quarter of
+//!   the detector's (see [`AssociationConfig::flow_measurement_std_per_extent`]).
+//!
+//! `max_age_frames` counts camera frames, flow-only frames included: with detections every
+//! N = 3 frames, 12 frames are four detector runs.
 //!
 //! # Evaluation (MOT15)
 //! `scripts/eval_mot15.sh` tracks the six MOT15 train sequences of `shared/data/mot15` with the

@@ -3,7 +3,8 @@
 //! * Detections (`det/det.txt`): one per line, `frame,id,bb_left,bb_top,width,height,conf,x,y,z`,
 //!   frames 1-based, `id = -1`, the world coordinates `x,y,z` ignored (and optional).
 //! * `seqinfo.ini`: the `[Sequence]` section's `name`, `frameRate`, `seqLength`, `imWidth`,
-//!   `imHeight`.
+//!   `imHeight`, and, if present, `imDir` and `imExt` (where the frames are, for the flow
+//!   pipeline).
 //! * Results: `frame,id,bb_left,bb_top,width,height,conf,-1,-1,-1`, frames 1-based, sorted by
 //!   frame then id: what TrackEval and the MOTChallenge devkit read.
 //!
@@ -72,6 +73,11 @@ pub struct SeqInfo {
     pub image_width_px: u32,
     /// Image height, pixels.
     pub image_height_px: u32,
+    /// `imDir`: the frames' folder inside the sequence folder (`img1` in MOTChallenge), if given.
+    pub image_dir: Option<String>,
+    /// `imExt`: the frame files' extension with its dot (`.jpg` in MOTChallenge, `.png` in the
+    /// sequences `ehc render` writes), if given.
+    pub image_ext: Option<String>,
 }
 
 /// One detection line.
@@ -112,8 +118,8 @@ pub fn parse_seqinfo(text: &str, path: &Path) -> Result<SeqInfo, MotError> {
     let key_error =
         |key: &str, message: String| MotError::SeqInfo { path: path.to_path_buf(), key: key.into(), message };
     let mut in_sequence = false;
-    let mut found: [Option<&str>; 5] = [None; 5];
-    const KEYS: [&str; 5] = ["name", "frameRate", "seqLength", "imWidth", "imHeight"];
+    let mut found: [Option<&str>; 7] = [None; 7];
+    const KEYS: [&str; 7] = ["name", "frameRate", "seqLength", "imWidth", "imHeight", "imDir", "imExt"];
     for raw in text.lines() {
         let line = raw.trim();
         if line.is_empty() || line.starts_with(';') || line.starts_with('#') {
@@ -153,6 +159,8 @@ pub fn parse_seqinfo(text: &str, path: &Path) -> Result<SeqInfo, MotError> {
         seq_length: positive_int(2)?,
         image_width_px: positive_int(3)?,
         image_height_px: positive_int(4)?,
+        image_dir: found[5].filter(|v| !v.is_empty()).map(str::to_string),
+        image_ext: found[6].filter(|v| !v.is_empty()).map(str::to_string),
     })
 }
 
@@ -291,7 +299,9 @@ mod tests {
                 frame_rate_hz: 25.0,
                 seq_length: 71,
                 image_width_px: 640,
-                image_height_px: 480
+                image_height_px: 480,
+                image_dir: Some("img1".into()),
+                image_ext: Some(".jpg".into()),
             }
         );
     }

@@ -1,6 +1,7 @@
-//! The Bevy side: `Detections` in, `Tracks` out, one [`Tracker`] step per detections message.
+//! The Bevy side: `Detections` and `FlowMeasurements` in, `Tracks` out, one [`Tracker`] step per
+//! camera frame that has either.
 use bevy::prelude::*;
-use ehc_core::messages::{Detections, Tracks};
+use ehc_core::messages::{Detections, FlowMeasurements, Tracks};
 use ehc_core::{ControlStep, EhcPhase};
 
 use crate::config::AssociationConfig;
@@ -14,12 +15,14 @@ const FALLBACK_FRAME_INTERVAL_S: f64 = 1.0 / 30.0;
 pub struct AssociationState {
     /// The tracker.
     pub tracker: Tracker,
-    /// Stamp of the last detections message, seconds.
+    /// Stamp of the last frame stepped, seconds.
     pub last_stamp_s: Option<f64>,
     /// What the last step did.
     pub last_step: StepStats,
-    /// Detections messages processed.
+    /// Frames stepped (each with detections, flow, or both).
     pub frames: u64,
+    /// Of those, frames with flow but no detections.
+    pub flow_only_frames: u64,
 }
 
 /// The system set of the association system (in [`EhcPhase::Associate`]); order against it with
@@ -45,6 +48,7 @@ impl AssociationPlugin {
 impl Plugin for AssociationPlugin {
     fn build(&self, app: &mut App) {
         app.add_message::<Detections>()
+            .add_message::<FlowMeasurements>()
             .add_message::<Tracks>()
             .insert_resource(self.config.clone())
             .insert_resource(AssociationState {
@@ -52,25 +56,54 @@ impl Plugin for AssociationPlugin {
                 last_stamp_s: None,
                 last_step: StepStats::default(),
                 frames: 0,
+                flow_only_frames: 0,
             })
             .add_systems(FixedUpdate, associate.in_set(EhcPhase::Associate).in_set(AssociationSystems));
     }
 }
 
-/// One tracker step per `Detections` message, in order; Δt from the stamps (the control step for
-/// the first frame).
+/// One camera frame's inputs this step.
+struct FrameInputs<'a> {
+    frame_id: u64,
+    stamp_s: f64,
+    detections: Option<&'a Detections>,
+    flow: Option<&'a FlowMeasurements>,
+}
+
+/// One tracker step per camera frame with `Detections`, `FlowMeasurements` or both (paired by
+/// frame id), in frame order; Δt from the stamps (the control step for the first frame).
 fn associate(
     mut detections: MessageReader<Detections>,
+    mut flow: MessageReader<FlowMeasurements>,
     mut tracks: MessageWriter<Tracks>,
     mut state: ResMut<AssociationState>,
     control_step: Option<Res<ControlStep>>,
 ) {
     let first_dt_s = control_step.map_or(FALLBACK_FRAME_INTERVAL_S, |s| s.dt_s);
-    for frame in detections.read() {
+    let mut frames: Vec<FrameInputs> = detections
+        .read()
+        .map(|d| FrameInputs { frame_id: d.frame_id, stamp_s: d.stamp_s, detections: Some(d), flow: None })
+        .collect();
+    for f in flow.read() {
+        match frames.iter_mut().find(|x| x.frame_id == f.frame_id && x.flow.is_none()) {
+            Some(x) => x.flow = Some(f),
+            None => frames.push(FrameInputs {
+                frame_id: f.frame_id,
+                stamp_s: f.stamp_s,
+                detections: None,
+                flow: Some(f),
+            }),
+        }
+    }
+    // Stable: detections messages of one frame id keep their order.
+    frames.sort_by_key(|f| f.frame_id);
+    for frame in frames {
         let dt_s = state.last_stamp_s.map_or(first_dt_s, |last| frame.stamp_s - last);
         state.last_stamp_s = Some(frame.stamp_s);
-        state.last_step = state.tracker.step(dt_s, &frame.detections, None);
+        let dets = frame.detections.map(|d| d.detections.as_slice());
+        state.last_step = state.tracker.step_frame(dt_s, dets, frame.flow);
         state.frames += 1;
+        state.flow_only_frames += u64::from(dets.is_none());
         tracks.write(Tracks {
             frame_id: frame.frame_id,
             stamp_s: frame.stamp_s,

@@ -32,7 +32,7 @@
 //! has grown large. Among allowed pairs, the least total `d²` is the most likely joint assignment
 //! under the filter's Gaussian model (up to the `ln|S|` terms, which do not depend on which
 //! detection a matched track gets).
-use ehc_core::messages::{BoxSource, Detection, Track};
+use ehc_core::messages::{BoxSource, Detection, FlowMeasurements, Track};
 use nalgebra::Matrix3;
 
 use crate::assignment::HungarianSolver;
@@ -55,7 +55,7 @@ struct TrackSlot {
 
 impl TrackSlot {
     fn to_track(&self) -> Track {
-        let v = self.filter.corner_variance_px2();
+        let p = self.filter.covariance();
         Track {
             id: self.id,
             bbox: self.filter.pixel_box(),
@@ -64,7 +64,7 @@ impl TrackSlot {
             frames_since_detection: self.frames_since_detection,
             confirmed: self.confirmed,
             source: self.source,
-            corner_variance: v.map(|x| x as f32),
+            corner_covariance: std::array::from_fn(|r| std::array::from_fn(|c| p[(r, c)] as f32)),
         }
     }
 }
@@ -84,6 +84,8 @@ pub struct StepStats {
     pub born: usize,
     /// Tracks deleted.
     pub deleted: usize,
+    /// Tracks updated with their optical-flow box (none matched a detection this frame).
+    pub flow_updates: usize,
     /// Live tracks after the step.
     pub live: usize,
 }
@@ -105,6 +107,8 @@ struct UsableDetection {
 pub struct Tracker {
     config: AssociationConfig,
     noise: CornerNoise,
+    /// `noise` with the optical-flow measurement noise in place of the detector's.
+    flow_noise: CornerNoise,
     tracks: Vec<TrackSlot>,
     next_id: u64,
     // Per-step scratch, kept to avoid allocating every frame.
@@ -129,6 +133,7 @@ impl Tracker {
     pub fn new(config: AssociationConfig) -> Self {
         Self {
             noise: config.corner_noise(),
+            flow_noise: config.flow_corner_noise(),
             config,
             tracks: Vec::new(),
             next_id: 1,
@@ -175,13 +180,55 @@ impl Tracker {
     /// Advance by one frame taken `dt_s` seconds after the previous one, with that frame's
     /// `detections` and, if known, the background homography `camera_motion` mapping the previous
     /// frame's pixels to this frame's. Never panics on bad input: unusable detections are dropped
-    /// and counted, a non-positive or non-finite `dt_s` is taken as zero.
+    /// and counted, a non-positive or non-finite `dt_s` is taken as zero. The same as
+    /// [`step_frame`](Self::step_frame) with detections and no flow.
     pub fn step(
         &mut self,
         dt_s: f64,
         detections: &[Detection],
         camera_motion: Option<&Matrix3<f64>>,
     ) -> StepStats {
+        self.advance(dt_s, Some(detections), camera_motion, None)
+    }
+
+    /// Advance by one frame of the flow pipeline (the paper's figure, unrolled): optical flow on
+    /// every frame, detections on some.
+    ///
+    /// 1. With `flow` carrying a background homography, every track is first warped by it
+    ///    (camera-motion compensation); then every track is predicted `dt_s` ahead.
+    /// 2. With `detections` (`Some`, even empty: the detector ran on this frame), they are
+    ///    matched as in [`step`](Self::step); matched tracks get [`BoxSource::Detection`].
+    /// 3. Every track not matched to a detection that has a box in `flow` is updated with that
+    ///    box as the measurement, with the flow measurement noise
+    ///    (`flow_measurement_std_per_extent`), and gets [`BoxSource::Flow`]; the rest keep their
+    ///    prediction ([`BoxSource::Prediction`]). The flow box is tied to its track by id (it is
+    ///    the track's own previous box moved), so it is not gated: the flow tracker has already
+    ///    rejected poorly supported or implausible fits.
+    /// 4. Only on frames with detections are tracks confirmed, deleted (a tentative track that
+    ///    missed, a confirmed one `max_age_frames` frames after its last detection) and born; on
+    ///    a flow-only frame every track lives on.
+    ///
+    /// Without `flow` and with `detections`, this is exactly [`step`](Self::step) without a
+    /// homography (the MOT15 detections-only path).
+    pub fn step_frame(
+        &mut self,
+        dt_s: f64,
+        detections: Option<&[Detection]>,
+        flow: Option<&FlowMeasurements>,
+    ) -> StepStats {
+        let homography = flow.and_then(FlowMeasurements::homography).map(|h| Matrix3::from_row_slice(&h));
+        self.advance(dt_s, detections, homography.as_ref(), flow)
+    }
+
+    fn advance(
+        &mut self,
+        dt_s: f64,
+        detections: Option<&[Detection]>,
+        camera_motion: Option<&Matrix3<f64>>,
+        flow: Option<&FlowMeasurements>,
+    ) -> StepStats {
+        let detector_ran = detections.is_some();
+        let detections = detections.unwrap_or(&[]);
         let mut stats = StepStats { detections: detections.len(), ..StepStats::default() };
 
         for t in &mut self.tracks {
@@ -215,6 +262,14 @@ impl Tracker {
         stats.matched_weak = self.match_stage(detections, false);
         stats.matched += stats.matched_weak;
 
+        if let Some(flow) = flow {
+            stats.flow_updates = self.flow_updates(flow);
+        }
+        if !detector_ran {
+            stats.live = self.tracks.len();
+            return stats;
+        }
+
         let before = self.tracks.len();
         let max_age = self.config.max_age_frames;
         self.tracks.retain(|t| {
@@ -240,6 +295,24 @@ impl Tracker {
         }
         stats.live = self.tracks.len();
         stats
+    }
+
+    /// Update every track left unmatched by the detections that has a box in `flow` with it.
+    /// Returns the number of tracks updated.
+    fn flow_updates(&mut self, flow: &FlowMeasurements) -> usize {
+        let mut updated = 0;
+        for (i, track) in self.tracks.iter_mut().enumerate() {
+            if self.track_matched[i] {
+                continue;
+            }
+            let Some(m) = flow.measurement(track.id) else { continue };
+            let Some(projection) = track.filter.project(&self.flow_noise) else { continue };
+            if track.filter.update(&box_to_corners(&m.bbox), &projection) {
+                track.source = BoxSource::Flow;
+                updated += 1;
+            }
+        }
+        updated
     }
 
     /// Match the still unmatched tracks to the unmatched strong (`strong`) or weak detections;
@@ -336,7 +409,7 @@ mod tests {
             assert_eq!(t.frames_since_detection, 0);
             assert_eq!(t.source, BoxSource::Detection);
             assert!((t.bbox.x_min - (100.0 + frame as f32)).abs() < 2.0, "{:?}", t.bbox);
-            assert!(t.corner_variance.iter().all(|v| *v > 0.0 && v.is_finite()));
+            assert!(t.corner_variance().iter().all(|v| *v > 0.0 && v.is_finite()));
         }
     }
 
@@ -469,7 +542,7 @@ mod tests {
         let stats = tracker.step(1e9, &[det(1.0, 1.0, 0.001, 0.001)], Some(&Matrix3::from_element(f64::NAN)));
         assert_eq!(stats.detections_dropped, 0);
         for t in tracker.tracks() {
-            assert!(t.corner_variance.iter().all(|v| !v.is_nan()), "{t:?}");
+            assert!(t.corner_variance().iter().all(|v| !v.is_nan()), "{t:?}");
         }
     }
 
@@ -487,5 +560,114 @@ mod tests {
             let ids: Vec<u64> = tracker.tracks().map(|t| t.id).collect();
             assert_eq!(ids == [1], expect_same_id, "{ids:?}");
         }
+    }
+
+    fn flow(frame_id: u64, boxes: &[(u64, PixelBox)], homography: Option<[f64; 9]>) -> FlowMeasurements {
+        use ehc_core::messages::{BoxMeasurement, CameraMotion, FitQuality, SkipReason};
+        FlowMeasurements {
+            frame_id,
+            stamp_s: frame_id as f64 * DT_S,
+            previous_frame_id: frame_id.checked_sub(1),
+            background: homography
+                .map(|homography| CameraMotion { homography, quality: FitQuality::default() })
+                .ok_or(SkipReason::TooFewTracked),
+            measurements: boxes
+                .iter()
+                .map(|&(track_id, bbox)| BoxMeasurement {
+                    track_id,
+                    bbox,
+                    affine: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+                    scale: 1.0,
+                    rotation_rad: 0.0,
+                    quality: FitQuality::default(),
+                })
+                .collect(),
+            skipped: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn step_frame_with_detections_and_no_flow_is_step() {
+        let (mut a, mut b) = (Tracker::new(config()), Tracker::new(config()));
+        for frame in 0..30u32 {
+            let dets: Vec<Detection> = (0..frame % 4)
+                .map(|k| det(100.0 + 3.0 * frame as f32 + 90.0 * k as f32, 50.0, 40.0, 80.0))
+                .collect();
+            assert_eq!(a.step(DT_S, &dets, None), b.step_frame(DT_S, Some(&dets), None));
+            assert_eq!(a.tracks().collect::<Vec<_>>(), b.tracks().collect::<Vec<_>>());
+        }
+    }
+
+    #[test]
+    fn flow_frames_update_tracks_between_detections_and_keep_them_alive() {
+        // Detections every third frame, flow boxes on every frame; the object moves 6 px/frame.
+        let mut tracker = Tracker::new(config());
+        let truth = |f: u64| det(100.0 + 6.0 * f as f32, 50.0, 40.0, 80.0).bbox;
+        for f in 0..30u64 {
+            let dets = [Detection { bbox: truth(f), class_id: 21, score: 0.9 }];
+            let detected = f % 3 == 0;
+            let ids: Vec<u64> = tracker.tracks().map(|t| t.id).collect();
+            let boxes: Vec<(u64, PixelBox)> = ids.iter().map(|&id| (id, truth(f))).collect();
+            let m = flow(f, &boxes, Some([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]));
+            let stats = tracker.step_frame(DT_S, detected.then_some(&dets[..]), (f > 0).then_some(&m));
+            let t: Vec<Track> = tracker.tracks().collect();
+            // One tentative track survives the flow-only frames and is confirmed at its 3rd hit.
+            assert_eq!(t.len(), 1, "frame {f}: {stats:?}");
+            assert_eq!(t[0].id, 1);
+            assert_eq!(t[0].confirmed, f >= 6, "frame {f}");
+            assert_eq!(
+                t[0].source,
+                if detected { BoxSource::Detection } else { BoxSource::Flow },
+                "frame {f}"
+            );
+            assert_eq!(stats.flow_updates, usize::from(!detected), "frame {f}");
+            assert_eq!(t[0].frames_since_detection, (f % 3) as u32);
+            assert!(t[0].bbox.iou(&truth(f)) > 0.8, "frame {f}: {:?}", t[0].bbox);
+        }
+    }
+
+    #[test]
+    fn without_flow_boxes_tracks_coast_and_are_not_deleted_between_detections() {
+        let mut tracker = Tracker::new(config());
+        tracker.step_frame(DT_S, Some(&[det(100.0, 50.0, 40.0, 80.0)]), None);
+        // More flow-only frames than max_age_frames (2): a frame without detections decides nothing.
+        for f in 1..6 {
+            let stats = tracker.step_frame(DT_S, None, Some(&flow(f, &[], None)));
+            assert_eq!((stats.deleted, stats.flow_updates, stats.live), (0, 0, 1));
+            assert_eq!(tracker.tracks().next().unwrap().source, BoxSource::Prediction);
+        }
+        // The next detector frame without a match deletes the tentative track.
+        let stats = tracker.step_frame(DT_S, Some(&[]), None);
+        assert_eq!(stats.deleted, 1);
+    }
+
+    #[test]
+    fn the_flow_homography_moves_tracks_with_the_camera() {
+        // The camera pans 50 px per frame; flow gives no box, only the background homography.
+        let mut tracker = Tracker::new(config());
+        tracker.step_frame(DT_S, Some(&[det(100.0, 50.0, 40.0, 80.0)]), None);
+        let pan = [1.0, 0.0, 50.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        tracker.step_frame(DT_S, None, Some(&flow(1, &[], Some(pan))));
+        let b = tracker.tracks().next().unwrap().bbox;
+        assert!((b.x_min - 150.0).abs() < 1e-3 && (b.y_min - 50.0).abs() < 1e-3, "{b:?}");
+        // A detection there matches the same track.
+        tracker.step_frame(DT_S, Some(&[det(150.0, 50.0, 40.0, 80.0)]), Some(&flow(2, &[], None)));
+        assert_eq!(
+            tracker.tracks().map(|t| (t.id, t.source)).collect::<Vec<_>>(),
+            [(1, BoxSource::Detection)]
+        );
+    }
+
+    #[test]
+    fn bad_flow_boxes_never_poison_a_track() {
+        let mut tracker = Tracker::new(config());
+        tracker.step_frame(DT_S, Some(&[det(100.0, 50.0, 40.0, 80.0)]), None);
+        let nan = PixelBox { x_min: f32::NAN, ..det(0.0, 0.0, 1.0, 1.0).bbox };
+        let stats =
+            tracker.step_frame(DT_S, None, Some(&flow(1, &[(1, nan), (99, nan)], Some([f64::NAN; 9]))));
+        assert_eq!(stats.flow_updates, 0);
+        let t = tracker.tracks().next().unwrap();
+        assert_eq!(t.source, BoxSource::Prediction);
+        assert!(t.bbox.x_min.is_finite() && t.corner_variance().iter().all(|v| v.is_finite()), "{t:?}");
     }
 }

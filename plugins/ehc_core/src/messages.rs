@@ -24,6 +24,7 @@ pub(crate) fn register_messages(app: &mut App) {
         .add_message::<GpsFix>()
         .add_message::<CameraFrame>()
         .add_message::<Detections>()
+        .add_message::<FlowMeasurements>()
         .add_message::<Tracks>()
         .add_message::<VehicleState>()
         .add_message::<VelocityCommand>()

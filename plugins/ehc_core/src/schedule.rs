@@ -6,11 +6,17 @@
 //! | phase | who runs there | reads | writes |
 //! |---|---|---|---|
 //! | [`Sense`](EhcPhase::Sense) | backends only (sim world, serial XBee, camera, MAVLink) | hardware / simulated world | raw sensor messages: `RadioFrame`, `NmeaSentence`, `CameraFrame`, `VehicleState` |
-//! | [`Perceive`](EhcPhase::Perceive) | tag radio, GPS, detector, optical-flow tracker | raw sensor messages | `TagReport`, `GpsFix`, `Detections`, flow measurements |
-//! | [`Associate`](EhcPhase::Associate) | Kalman filter and matching | detections, flow | `Tracks` |
+//! | [`Perceive`](EhcPhase::Perceive) | tag radio, GPS, detector, optical-flow tracker | raw sensor messages; the flow tracker also the previous step's `Tracks` | `TagReport`, `GpsFix`, `Detections` (every N-th frame), `FlowMeasurements` (every frame) |
+//! | [`Associate`](EhcPhase::Associate) | Kalman filter and matching | `Detections`, `FlowMeasurements` | `Tracks` (every frame with either) |
 //! | [`Decide`](EhcPhase::Decide) | mission state machine, failsafes | tracks, fixes, vehicle state | `MissionEvent`, targets, waypoints |
 //! | [`Control`](EhcPhase::Control) | PID visual servo, waypoint follower, flight envelope | targets, vehicle state | `VelocityCommand`, `SoundCommand` |
 //! | [`Act`](EhcPhase::Act) | backends only | commands | actuators / simulated forces |
+//!
+//! Tracking is the paper's pipeline unrolled: on every camera frame the flow tracker (`Perceive`)
+//! moves the tracks of the *previous* frame's `Tracks` into this frame and measures the camera's
+//! motion; the association (`Associate`) warps its tracks by that motion, predicts, matches the
+//! frame's detections if the detector ran on it, updates the other tracks with their flow boxes
+//! and writes this frame's `Tracks`, which the flow tracker reads on the next frame.
 //!
 //! Simulated physics (rapier) steps in `FixedPostUpdate`, i.e. after `Act`; the next step's `Sense`
 //! reads its result. Nothing else about ordering is promised: order your own systems with

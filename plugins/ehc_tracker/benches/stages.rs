@@ -34,7 +34,7 @@ fn main() {
     time("cvtColor RGB->grey", 50, || {
         imgproc::cvt_color(&mrgb, &mut grey, imgproc::COLOR_RGB2GRAY, 0).unwrap()
     });
-    for (win, levels) in [(21, 3), (15, 3), (15, 2)] {
+    for (win, levels) in [(21, 3), (15, 3), (15, 2), (11, 3), (11, 2), (9, 2)] {
         let ws = Size::new(win, win);
         let (mut p0, mut p1) = (Vector::<Mat>::new(), Vector::<Mat>::new());
         for deriv in [true, false] {
@@ -87,7 +87,7 @@ fn main() {
             )
             .unwrap()
         });
-        for (iters, eps) in [(30, 0.01), (10, 0.03)] {
+        for (iters, eps) in [(30, 0.01), (10, 0.03), (5, 0.05)] {
             let crit = TermCriteria::new(3, iters, eps).unwrap();
             time(&format!("LK 400 pts win {win} levels {levels} it {iters} eps {eps}"), 20, || {
                 video::calc_optical_flow_pyr_lk(

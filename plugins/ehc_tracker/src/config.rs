@@ -144,36 +144,18 @@ mod tests {
         assert_eq!(keys, ["tracker.lk_window_px", "tracker.fb_max_error_px"]);
     }
 
-    /// The `[tracker]` section as it stands in `configs/default.toml`.
-    const DEFAULT_TOML: &str = r#"
-        corners_per_1000_px2 = 5.0
-        max_corners_per_box = 60
-        corner_box_inset = 0.1
-        corner_quality_level = 0.01
-        corner_min_distance_px = 4.0
-        lk_window_px = 15
-        lk_max_level = 3
-        lk_max_iterations = 30
-        lk_epsilon_px = 0.01
-        fb_max_error_px = 1.0
-        box_ransac_threshold_px = 1.0
-        box_min_inliers = 6
-        box_min_inlier_ratio = 0.5
-        box_max_scale_change = 1.25
-        box_max_rotation_deg = 15.0
-        box_min_side_px = 8.0
-        background_grid_cols = 12
-        background_grid_rows = 7
-        background_box_margin_px = 8.0
-        background_ransac_threshold_px = 1.5
-        background_min_inliers = 12
-        background_min_inlier_ratio = 0.5
-        background_max_scale_change = 1.25
-    "#;
+    /// The `[tracker]` section of `configs/default.toml`, the file's own text.
+    fn default_toml_section() -> String {
+        let file = include_str!("../../../configs/default.toml");
+        let start = file.find("\n[tracker]").expect("configs/default.toml has [tracker]") + 1;
+        let rest = &file[start..];
+        let body = &rest[rest.find('\n').unwrap() + 1..];
+        body[..body.find("\n[").unwrap_or(body.len())].to_string()
+    }
 
     #[test]
     fn the_default_toml_section_is_the_default() {
-        assert_eq!(toml::from_str::<FlowConfig>(DEFAULT_TOML).unwrap(), FlowConfig::default());
+        assert_eq!(toml::from_str::<FlowConfig>(&default_toml_section()).unwrap(), FlowConfig::default());
     }
 
     #[test]

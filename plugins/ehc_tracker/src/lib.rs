@@ -22,7 +22,8 @@
 //! - [`FlowConfig`] resource (inserted by the plugin).
 //!
 //! # Writes
-//! - [`FlowMeasurements`] messages, one per `CameraFrame`: the frame's id and stamp, the
+//! - [`FlowMeasurements`] messages (an `ehc_core` message, so that consumers such as
+//!   `ehc_association` need not depend on this crate), one per `CameraFrame`: the frame's id and stamp, the
 //!   background homography (row-major 3×3, previous → this frame) or why there is none, one
 //!   [`BoxMeasurement`] per track that could be moved (box in this frame's pixels, the fitted
 //!   similarity, points used and inlier ratio), and every other track as a [`SkippedBox`].
@@ -66,12 +67,15 @@ pub mod config;
 pub mod image;
 pub mod measurement;
 mod plugin;
+pub mod sequence;
 pub mod tracker;
 
 pub use config::FlowConfig;
+pub use ehc_core::messages::FlowMeasurements;
 pub use image::{GreyOrRgbImage, ImageError};
 pub use measurement::{
     BoxMeasurement, CameraMotion, FitQuality, FlowResult, SkipCounts, SkipReason, SkippedBox,
 };
-pub use plugin::{FlowMeasurements, FlowStats, FlowSystems, FlowTrackerPlugin, FlowTrackerState};
+pub use plugin::{FlowStats, FlowSystems, FlowTrackerPlugin, FlowTrackerState};
+pub use sequence::{ImageSequence, RgbFrame, SequenceError};
 pub use tracker::FlowTracker;

@@ -1,42 +1,12 @@
 //! The Bevy side: `CameraFrame` + the previous frame's `Tracks` in, `FlowMeasurements` out.
 use bevy::prelude::*;
 use ehc_core::EhcPhase;
-use ehc_core::messages::{CameraFrame, PixelBox, StampS, Tracks};
+use ehc_core::messages::{CameraFrame, FlowMeasurements, PixelBox, Tracks};
 
 use crate::config::FlowConfig;
 use crate::image::GreyOrRgbImage;
-use crate::measurement::{BoxMeasurement, CameraMotion, SkipCounts, SkipReason, SkippedBox};
+use crate::measurement::SkipCounts;
 use crate::tracker::FlowTracker;
-
-/// The optical-flow measurements of one camera frame: every track of the previous frame moved
-/// into this one, and the camera's motion between the two. Written once per `CameraFrame`.
-#[derive(Message, Debug, Clone, PartialEq)]
-pub struct FlowMeasurements {
-    /// The frame measured into.
-    pub frame_id: u64,
-    /// That frame's stamp.
-    pub stamp_s: StampS,
-    /// The frame measured from (`None` for the first frame, or after an invalid one).
-    pub previous_frame_id: Option<u64>,
-    /// The background homography (previous → this frame), or why there is none.
-    pub background: Result<CameraMotion, SkipReason>,
-    /// The boxes moved by flow, one per track that could be measured.
-    pub measurements: Vec<BoxMeasurement>,
-    /// The tracks that could not, and why.
-    pub skipped: Vec<SkippedBox>,
-}
-
-impl FlowMeasurements {
-    /// The background homography, row-major 3×3 (previous → this frame), if measured.
-    pub fn homography(&self) -> Option<[f64; 9]> {
-        self.background.as_ref().ok().map(|m| m.homography)
-    }
-
-    /// The measured box of `track_id`, if it has one.
-    pub fn measurement(&self, track_id: u64) -> Option<&BoxMeasurement> {
-        self.measurements.iter().find(|m| m.track_id == track_id)
-    }
-}
 
 /// What the flow tracker did since the app started.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -54,7 +24,7 @@ pub struct FlowStats {
     /// Frames whose previous frame had no `Tracks` message (the latest one was for another frame),
     /// so no box was tracked.
     pub frames_without_tracks: u64,
-    /// The last OpenCV error that made a whole frame skip ([`SkipReason::OpenCv`]), with its frame.
+    /// The last OpenCV error that made a whole frame skip ([`SkipReason::OpenCv`](crate::SkipReason::OpenCv)), with its frame.
     pub last_opencv_error: Option<String>,
 }
 

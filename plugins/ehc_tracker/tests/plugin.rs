@@ -36,7 +36,12 @@ fn two_frames_and_tracks_give_a_flow_measurement_of_the_moved_box() {
         frames_since_detection: 0,
         confirmed: true,
         source: BoxSource::Detection,
-        corner_variance: [4.0; 4],
+        corner_covariance: [
+            [4.0, 0.0, 0.0, 0.0],
+            [0.0, 4.0, 0.0, 0.0],
+            [0.0, 0.0, 4.0, 0.0],
+            [0.0, 0.0, 0.0, 4.0],
+        ],
     };
     app.world_mut().write_message(Tracks { frame_id: 0, stamp_s: 0.0, tracks: vec![track] });
     app.world_mut().write_message(frame(1, common::to_rgb(&moved)));
@@ -77,7 +82,12 @@ fn tracks_of_another_frame_are_not_used() {
         frames_since_detection: 0,
         confirmed: false,
         source: BoxSource::Detection,
-        corner_variance: [4.0; 4],
+        corner_covariance: [
+            [4.0, 0.0, 0.0, 0.0],
+            [0.0, 4.0, 0.0, 0.0],
+            [0.0, 0.0, 4.0, 0.0],
+            [0.0, 0.0, 0.0, 4.0],
+        ],
     };
     // Tracks of frame 4, but the previous frame is 5.
     app.world_mut().write_message(Tracks { frame_id: 4, stamp_s: 0.0, tracks: vec![track] });
