@@ -8,7 +8,13 @@
 //! OpenCV runs on one thread (`opencv::core::set_num_threads(1)`), as on the drone's shared CPU,
 //! so the figures do not depend on the machine's core count.
 //!
-//! Run: `cargo bench -p ehc_tracker`. Prints figures; asserts nothing about time.
+//! Each step is timed twice: wall time, and the calling thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`;
+//! with OpenCV on one thread all the work is on it), which other processes on a shared machine
+//! disturb far less. The figure quoted is the median CPU time.
+//!
+//! Run: `cargo bench -p ehc_tracker --bench flow`. Prints figures; asserts nothing about time.
+//! `EHC_BENCH_BOXES=0,10` limits the rows; `EHC_BENCH_SET="lk_window_px=9;lk_max_level=2"`
+//! overrides `[tracker]` keys (tuning runs).
 #[path = "../tests/common/mod.rs"]
 mod common;
 
@@ -27,6 +33,26 @@ const FRAMES: usize = 8;
 const STEP: (f64, f64) = (1.7, -0.9);
 const BOX_PX: f32 = 80.0;
 
+/// The default configuration, with `EHC_BENCH_SET="key=value;key=value"` overrides (tuning runs).
+fn config() -> FlowConfig {
+    let Ok(set) = std::env::var("EHC_BENCH_SET") else { return FlowConfig::default() };
+    let mut table = toml::Table::try_from(FlowConfig::default()).unwrap();
+    for kv in set.split(';').filter(|s| !s.trim().is_empty()) {
+        let parsed: toml::Table = kv.parse().unwrap_or_else(|e| panic!("EHC_BENCH_SET `{kv}`: {e}"));
+        table.extend(parsed);
+    }
+    table.try_into().unwrap()
+}
+
+/// This thread's CPU time, seconds.
+fn thread_cpu_s() -> f64 {
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `t` is a valid, writable timespec; the clock id is a constant.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime");
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
 fn main() {
     opencv::core::set_num_threads(1).expect("set OpenCV threads");
     // A texture larger than the frame; frame k is the crop of the texture moved by k·STEP.
@@ -44,11 +70,24 @@ fn main() {
     let order: Vec<usize> = (0..FRAMES).chain((1..FRAMES - 1).rev()).collect();
 
     println!("flow step, 1280x720 RGB, 80x80 boxes, OpenCV on 1 thread, {} frames per row", 300);
+    println!("{:?}", config());
     println!(
-        "{:>6} {:>9} {:>9} {:>9} {:>12} {:>12}",
-        "boxes", "mean ms", "p50 ms", "p95 ms", "measured %", "bg measured %"
+        "{:>6} {:>11} {:>11} {:>11} {:>12} {:>10} {:>12} {:>14}",
+        "boxes",
+        "cpu p50 ms",
+        "cpu mean ms",
+        "cpu p95 ms",
+        "wall p50 ms",
+        "ms/box",
+        "measured %",
+        "bg measured %"
     );
-    for n in [0usize, 1, 10, 50, 200] {
+    let mut background_only_ms = None;
+    let rows: Vec<usize> = std::env::var("EHC_BENCH_BOXES")
+        .ok()
+        .map(|v| v.split(',').filter_map(|n| n.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![0, 1, 10, 50, 200]);
+    for n in rows {
         let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
         let places: Vec<(f32, f32)> = (0..n)
             .map(|_| (rng.random_range(20.0..W as f32 - 120.0), rng.random_range(20.0..H as f32 - 120.0)))
@@ -69,8 +108,12 @@ fn main() {
                 })
                 .collect()
         };
-        let mut tracker = FlowTracker::new(FlowConfig::default());
-        let mut times_ms = Vec::new();
+        let mut tracker = FlowTracker::new(config());
+        if std::env::var("EHC_BENCH_FULL_DERIVATIVES").is_ok() {
+            // OpenCV's derivatives on every pixel of every level: the cost the default saves.
+            tracker = tracker.with_full_frame_derivatives();
+        }
+        let (mut times_ms, mut wall_ms) = (Vec::new(), Vec::new());
         let (mut measured, mut asked, mut bg) = (0usize, 0usize, 0usize);
         let mut prev = order[0];
         let first = GreyOrRgbImage::Rgb { width: W as u32, height: H as u32, data: &frames[prev] };
@@ -79,12 +122,14 @@ fn main() {
             let k = order[(i + 1) % order.len()];
             let boxes = boxes_at(prev);
             let frame = GreyOrRgbImage::Rgb { width: W as u32, height: H as u32, data: &frames[k] };
-            let t0 = Instant::now();
+            let (t0, c0) = (Instant::now(), thread_cpu_s());
             let r = tracker.track(&frame, &boxes);
-            let dt = t0.elapsed().as_secs_f64() * 1e3;
+            let cpu = (thread_cpu_s() - c0) * 1e3;
+            let wall = t0.elapsed().as_secs_f64() * 1e3;
             if i >= 20 {
                 // The first 20 frames warm caches and allocate the buffers.
-                times_ms.push(dt);
+                times_ms.push(cpu);
+                wall_ms.push(wall);
                 measured += r.measurements.len();
                 asked += boxes.len();
                 bg += usize::from(r.background.is_ok());
@@ -92,14 +137,21 @@ fn main() {
             prev = k;
         }
         times_ms.sort_by(f64::total_cmp);
+        wall_ms.sort_by(f64::total_cmp);
         let mean = times_ms.iter().sum::<f64>() / times_ms.len() as f64;
-        let pct = |p: f64| times_ms[((times_ms.len() - 1) as f64 * p).round() as usize];
+        let pct = |v: &[f64], p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
         let measured_pct = if asked == 0 { f64::NAN } else { 100.0 * measured as f64 / asked as f64 };
         let bg_pct = 100.0 * bg as f64 / times_ms.len() as f64;
+        let p50 = pct(&times_ms, 0.5);
+        if n == 0 {
+            background_only_ms = Some(p50);
+        }
+        // Marginal cost of one box over the background-only step.
+        let per_box = background_only_ms.filter(|_| n > 0).map_or(f64::NAN, |b| (p50 - b) / n as f64);
         println!(
-            "{n:>6} {mean:>9.3} {:>9.3} {:>9.3} {measured_pct:>12.1} {bg_pct:>12.1}",
-            pct(0.5),
-            pct(0.95)
+            "{n:>6} {p50:>11.3} {mean:>11.3} {:>11.3} {:>12.3} {per_box:>10.3} {measured_pct:>12.1} {bg_pct:>14.1}",
+            pct(&times_ms, 0.95),
+            pct(&wall_ms, 0.5),
         );
     }
 }

@@ -11,13 +11,25 @@ use opencv::core::{
 use opencv::prelude::*;
 use opencv::{imgproc, video};
 
+/// This thread's CPU time, seconds (a busy shared machine disturbs it far less than wall time).
+fn thread_cpu_s() -> f64 {
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `t` is a valid, writable timespec; the clock id is a constant.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime");
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+/// Mean wall and CPU time of `f` over `reps` calls, after one warm-up call.
 fn time<R>(label: &str, reps: usize, mut f: impl FnMut() -> R) {
     f();
-    let t0 = Instant::now();
+    let (t0, c0) = (Instant::now(), thread_cpu_s());
     for _ in 0..reps {
         std::hint::black_box(f());
     }
-    println!("{label:<48} {:>8.3} ms", t0.elapsed().as_secs_f64() * 1e3 / reps as f64);
+    let cpu = (thread_cpu_s() - c0) * 1e3 / reps as f64;
+    let wall = t0.elapsed().as_secs_f64() * 1e3 / reps as f64;
+    println!("{label:<52} cpu {cpu:>8.3} ms   wall {wall:>8.3} ms");
 }
 
 fn main() {
@@ -99,9 +111,15 @@ fn main() {
     }
     let mut corners = Vector::<Point2f>::new();
     let roi = Mat::roi(&m0, Rect::new(300, 300, 64, 64)).unwrap();
-    time("goodFeaturesToTrack 64x64 roi, 33", 200, || {
-        imgproc::good_features_to_track(&roi, &mut corners, 33, 0.01, 4.0, &no_array(), 3, false, 0.04)
-            .unwrap()
+    for n in [33, 12] {
+        time(&format!("goodFeaturesToTrack 64x64 roi, {n}"), 200, || {
+            imgproc::good_features_to_track(&roi, &mut corners, n, 0.01, 4.0, &no_array(), 3, false, 0.04)
+                .unwrap()
+        });
+    }
+    let mut eig = Mat::default();
+    time("cornerMinEigenVal 64x64 roi", 200, || {
+        imgproc::corner_min_eigen_val(&roi, &mut eig, 3, 3, opencv::core::BORDER_DEFAULT).unwrap()
     });
     let from: Vector<Point2f> =
         (0..33).map(|i| Point2f::new((i * 7 % 64) as f32, (i * 13 % 64) as f32)).collect();

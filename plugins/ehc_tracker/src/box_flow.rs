@@ -3,7 +3,9 @@
 //! Corners are found on the box's region of interest only (a full-frame `goodFeaturesToTrack`
 //! costs ~20 ms at 1280×720), less an inset of `corner_box_inset` on each side (corners on the
 //! outline straddle the background), as many as `corners_per_1000_px2` of that region asks for,
-//! capped at `max_corners_per_box`. After Lucas-Kanade and the forward-backward check (in
+//! capped at `max_corners_per_box`, on the Lucas-Kanade pyramid's level `corner_level`
+//! (default 1, half resolution: a quarter of the pixels to score, and corners at the scale the
+//! coarse LK levels see; Lucas-Kanade then tracks them at full resolution). After Lucas-Kanade and the forward-backward check (in
 //! [`crate::tracker`]), `estimateAffinePartial2D` fits rotation, uniform scale and translation
 //! by RANSAC, refined on the inliers; the fit must be finite, well supported and plausible
 //! (scale and rotation within limits) or the box is skipped, so a bad fit never reaches a track.
@@ -62,30 +64,45 @@ fn corner_budget(area_px2: f32, cfg: &FlowConfig) -> i32 {
     (wanted as i32).clamp(1, cfg.max_corners_per_box as i32)
 }
 
-/// Shi-Tomasi corners of `grey` inside `roi`, in frame coordinates, into `out` (cleared first).
+/// Shi-Tomasi corners inside `roi` (full-resolution frame pixels), in full-resolution frame
+/// coordinates, into `out` (cleared first). `level_image` is the frame at pyramid level `level`
+/// (`level = 0`: the frame itself; level `l` is `2^l` times smaller): corners are found there, on
+/// the ROI scaled down, with `corner_min_distance_px` scaled alike, and mapped back to full
+/// resolution (`x = (x_l + 0.5)·2^l − 0.5`). The corner budget follows the full-resolution area.
 pub fn sample_corners(
-    grey: &Mat,
+    level_image: &Mat,
+    level: u32,
     roi: Rect,
     cfg: &FlowConfig,
     out: &mut Vector<Point2f>,
 ) -> opencv::Result<()> {
-    let region = Mat::roi(grey, roi)?;
     out.clear();
+    let scale = (1u32 << level.min(8)) as f32;
+    let (cols, rows) = (level_image.cols(), level_image.rows());
+    let x0 = ((roi.x as f32 / scale).floor() as i32).clamp(0, cols);
+    let y0 = ((roi.y as f32 / scale).floor() as i32).clamp(0, rows);
+    let x1 = (((roi.x + roi.width) as f32 / scale).ceil() as i32).clamp(0, cols);
+    let y1 = (((roi.y + roi.height) as f32 / scale).ceil() as i32).clamp(0, rows);
+    // goodFeaturesToTrack's 3×3 blocks need a few pixels.
+    if x1 - x0 < 4 || y1 - y0 < 4 {
+        return Ok(());
+    }
+    let region = Mat::roi(level_image, Rect::new(x0, y0, x1 - x0, y1 - y0))?;
     imgproc::good_features_to_track(
         &region,
         out,
         corner_budget((roi.width * roi.height) as f32, cfg),
         cfg.corner_quality_level,
-        cfg.corner_min_distance_px,
+        cfg.corner_min_distance_px / f64::from(scale),
         &no_array(),
         3,
         false,
         0.04,
     )?;
-    let (dx, dy) = (roi.x as f32, roi.y as f32);
+    let (dx, dy) = (x0 as f32, y0 as f32);
     for p in out.as_mut_slice() {
-        p.x += dx;
-        p.y += dy;
+        p.x = (p.x + dx + 0.5) * scale - 0.5;
+        p.y = (p.y + dy + 0.5) * scale - 0.5;
     }
     Ok(())
 }
@@ -219,7 +236,7 @@ mod tests {
     #[test]
     fn corner_budget_follows_area_and_cap() {
         let cfg = FlowConfig::default();
-        assert_eq!(corner_budget(4096.0, &cfg), 20);
+        assert_eq!(corner_budget(4096.0, &cfg), 16);
         assert_eq!(corner_budget(1e6, &cfg), 60);
         assert_eq!(corner_budget(1.0, &cfg), 1);
     }

@@ -1,14 +1,16 @@
 //! `[tracker]`: every parameter of the flow step, with its unit and where it comes from.
 use bevy::prelude::*;
 use ehc_core::{Validate, Validator};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// `[tracker]`: corner sampling, Lucas-Kanade, the forward-backward check and the robust fits.
-#[derive(Resource, Debug, Clone, PartialEq, Deserialize)]
+#[derive(Resource, Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FlowConfig {
     /// Shi-Tomasi corners asked for per 1000 px² of the sampled region (the box less its inset, in
-    /// the frame): an 80×80 px box, sampled on 64×64 px, asks for 20 at 5.0.
+    /// the frame): an 80×80 px box, sampled on 64×64 px, asks for 16 at 4.0. Fewer corners cost
+    /// less (each is tracked forward and back) but fit worse: on the synthetic tests 12 per box
+    /// left a worst corner error of 0.105 px, 16 leave 0.094 px (tests/flow.rs).
     pub corners_per_1000_px2: f32,
     /// Most corners asked for in one box, whatever its area.
     pub max_corners_per_box: u32,
@@ -19,17 +21,25 @@ pub struct FlowConfig {
     /// Shi-Tomasi quality level: corners weaker than this fraction of the box's best are dropped
     /// (OpenCV's `qualityLevel`; 0.01 as in OpenCV's documentation example).
     pub corner_quality_level: f64,
-    /// Least distance between two corners of a box, pixels.
+    /// Least distance between two corners of a box, pixels (full resolution).
     pub corner_min_distance_px: f64,
-    /// Lucas-Kanade window side, pixels (odd; OpenCV's default is 21, its `lk_track` sample uses 15,
-    /// which costs ~30% less per point here).
+    /// Pyramid level corners are found on (0 = full resolution, 1 = half, ...; at most
+    /// `lk_max_level`). Level 1 scores a quarter of the pixels; the points are then tracked at
+    /// full resolution, so accuracy is unchanged on the synthetic tests (see the README).
+    pub corner_level: u32,
+    /// Lucas-Kanade window side, pixels (odd). OpenCV's default is 21 and its `lk_track` sample's
+    /// 15; a point's cost grows with the window's area, and 9 costs about a quarter of 15 here
+    /// (`benches/stages.rs`) with every synthetic accuracy test still within 0.1 px.
     pub lk_window_px: u32,
-    /// Pyramid levels above full resolution (OpenCV's default 3: motions up to ~50 px with a 15 px
-    /// window).
+    /// Pyramid levels above full resolution. OpenCV's default is 3; 2 (three levels) follows
+    /// motions up to about `(window/2)·(2³−1)` ≈ 28 px per frame with a 9 px window, and costs a
+    /// quarter less per point than 3.
     pub lk_max_level: u32,
-    /// Lucas-Kanade iterations per level (OpenCV's default 30).
+    /// Lucas-Kanade iterations per level (OpenCV's `lk_track` sample: 10; its default is 30, which
+    /// the synthetic scenes never need).
     pub lk_max_iterations: u32,
-    /// Lucas-Kanade stop when an iteration moves less than this, pixels (OpenCV's default 0.01).
+    /// Lucas-Kanade stops when an iteration moves less than this, pixels (OpenCV's `lk_track`
+    /// sample: 0.03; its default is 0.01).
     pub lk_epsilon_px: f64,
     /// Forward-backward check: a point tracked to the new frame and back must land within this
     /// distance of where it started, pixels (Kalal et al. 2010, "Forward-Backward Error").
@@ -66,15 +76,16 @@ pub struct FlowConfig {
 impl Default for FlowConfig {
     fn default() -> Self {
         Self {
-            corners_per_1000_px2: 5.0,
+            corners_per_1000_px2: 4.0,
             max_corners_per_box: 60,
             corner_box_inset: 0.1,
             corner_quality_level: 0.01,
             corner_min_distance_px: 4.0,
-            lk_window_px: 15,
-            lk_max_level: 3,
-            lk_max_iterations: 30,
-            lk_epsilon_px: 0.01,
+            corner_level: 1,
+            lk_window_px: 9,
+            lk_max_level: 2,
+            lk_max_iterations: 10,
+            lk_epsilon_px: 0.03,
             fb_max_error_px: 1.0,
             box_ransac_threshold_px: 1.0,
             box_min_inliers: 6,
@@ -82,8 +93,8 @@ impl Default for FlowConfig {
             box_max_scale_change: 1.25,
             box_max_rotation_deg: 15.0,
             box_min_side_px: 8.0,
-            background_grid_cols: 12,
-            background_grid_rows: 7,
+            background_grid_cols: 10,
+            background_grid_rows: 6,
             background_box_margin_px: 8.0,
             background_ransac_threshold_px: 1.5,
             background_min_inliers: 12,
@@ -100,6 +111,7 @@ impl Validate for FlowConfig {
         v.range("corner_box_inset", f64::from(self.corner_box_inset), 0.0, 0.45);
         v.range("corner_quality_level", self.corner_quality_level, 1e-6, 1.0);
         v.range("corner_min_distance_px", self.corner_min_distance_px, 0.0, 1000.0);
+        v.range("corner_level", f64::from(self.corner_level), 0.0, f64::from(self.lk_max_level));
         v.range("lk_window_px", f64::from(self.lk_window_px), 3.0, 101.0);
         if self.lk_window_px.is_multiple_of(2) {
             v.fail("lk_window_px", format!("{} must be odd", self.lk_window_px));

@@ -7,7 +7,10 @@
 //! Lucas-Kanade, kept only if they pass the forward-backward check (Kalal et al. 2010), and fitted
 //! by a RANSAC similarity (rotation, uniform scale, translation) that moves the box. Points on a
 //! grid outside every box give the background homography (RANSAC), the camera-motion matrix. Each
-//! frame's grey pyramid is built once and reused by all tracks and by the next frame. A fit that
+//! frame's grey pyramid is built once and reused by all tracks and by the next frame, and its
+//! Scharr derivatives are computed only in the windows Lucas-Kanade reads (bit-identical to
+//! OpenCV's full-frame ones, a test checks). The defaults were tuned for speed on the `stages`
+//! and `flow` benches within the synthetic accuracy tests' 0.1 px (see the README). A fit that
 //! is missing, poorly supported, singular or implausibly scaled or turned is *skipped* with its
 //! [`SkipReason`] and counted, never reported: a bad measurement cannot poison a track. The logic
 //! is plain Rust ([`FlowTracker`]), usable without Bevy; see [`tracker`] for the step and
@@ -35,13 +38,13 @@
 //!
 //! # Configuration
 //! [`FlowConfig`], section `[tracker]` (see its fields for units and sources):
-//! - corners: `corners_per_1000_px2 = 5.0`, `max_corners_per_box = 60`, `corner_box_inset = 0.1`,
-//!   `corner_quality_level = 0.01`, `corner_min_distance_px = 4.0`;
-//! - Lucas-Kanade: `lk_window_px = 15`, `lk_max_level = 3`,
-//!   `lk_max_iterations = 30`, `lk_epsilon_px = 0.01`; `fb_max_error_px = 1.0` (Kalal et al.);
+//! - corners: `corners_per_1000_px2 = 4.0`, `max_corners_per_box = 60`, `corner_box_inset = 0.1`,
+//!   `corner_quality_level = 0.01`, `corner_min_distance_px = 4.0`, `corner_level = 1`;
+//! - Lucas-Kanade: `lk_window_px = 9`, `lk_max_level = 2`,
+//!   `lk_max_iterations = 10`, `lk_epsilon_px = 0.03`; `fb_max_error_px = 1.0` (Kalal et al.);
 //! - box fit: `box_ransac_threshold_px = 1.0`, `box_min_inliers = 6`, `box_min_inlier_ratio = 0.5`,
 //!   `box_max_scale_change = 1.25`, `box_max_rotation_deg = 15.0`, `box_min_side_px = 8.0`;
-//! - background: `background_grid_cols = 12`, `background_grid_rows = 7`,
+//! - background: `background_grid_cols = 10`, `background_grid_rows = 6`,
 //!   `background_box_margin_px = 8.0`, `background_ransac_threshold_px = 1.5`,
 //!   `background_min_inliers = 12`, `background_min_inlier_ratio = 0.5`,
 //!   `background_max_scale_change = 1.25`.
@@ -67,6 +70,7 @@ pub mod config;
 pub mod image;
 pub mod measurement;
 mod plugin;
+mod pyramid;
 pub mod sequence;
 pub mod tracker;
 

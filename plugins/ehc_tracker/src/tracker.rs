@@ -1,7 +1,9 @@
 //! [`FlowTracker`]: one flow step per frame, plain Rust, no Bevy.
 //!
-//! Per frame: the grey image's Lucas-Kanade pyramid (with derivatives) is built once and kept for
-//! the next frame. Points are sampled in the *previous* frame (corners in each box, a grid in the
+//! Per frame: the grey image's Lucas-Kanade pyramid is built once and kept for the next frame;
+//! its Scharr derivatives are computed only in the windows Lucas-Kanade reads
+//! ([`crate::pyramid`]): around this frame's sample points before the forward pass (on the
+//! previous frame's pyramid) and around their tracked positions before the backward pass. Points are sampled in the *previous* frame (corners in each box, a grid in the
 //! background) and tracked by one batched pyramidal Lucas-Kanade call to this frame and one back
 //! (Bouguet's pyramidal LK as `calcOpticalFlowPyrLK`); a point is kept only if both directions
 //! converged, it landed inside this frame and its round trip ends within `fb_max_error_px` of
@@ -13,9 +15,7 @@
 use std::ops::Range;
 
 use ehc_core::messages::PixelBox;
-use opencv::core::{
-    BORDER_CONSTANT, BORDER_REFLECT_101, Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector,
-};
+use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::video;
 
 use crate::background::{fit_homography, sample_grid};
@@ -23,6 +23,7 @@ use crate::box_flow::{fit_box, sample_corners, sampling_region};
 use crate::config::FlowConfig;
 use crate::image::GreyOrRgbImage;
 use crate::measurement::{FlowResult, SkipReason, SkippedBox};
+use crate::pyramid::FlowPyramid;
 
 /// Lucas-Kanade's minimum spatial-gradient eigenvalue (OpenCV's default, 1e-4): points on
 /// untextured patches below it are not tracked.
@@ -36,8 +37,10 @@ pub struct FlowTracker {
     config: FlowConfig,
     /// The previous frame's pyramid (`None` before the first frame or after an invalid one) and size.
     previous: Option<(u32, u32)>,
-    prev_pyramid: Vector<Mat>,
-    pyramid: Vector<Mat>,
+    prev_pyramid: FlowPyramid,
+    pyramid: FlowPyramid,
+    /// Reference mode: OpenCV computes every derivative of every level (tests, benches).
+    full_derivatives: bool,
     grey_scratch: Mat,
     scratch: Scratch,
     last_error: Option<String>,
@@ -72,12 +75,22 @@ impl FlowTracker {
         Self {
             config,
             previous: None,
-            prev_pyramid: Vector::new(),
-            pyramid: Vector::new(),
+            prev_pyramid: FlowPyramid::default(),
+            pyramid: FlowPyramid::default(),
+            full_derivatives: false,
             grey_scratch: Mat::default(),
             scratch: Scratch::default(),
             last_error: None,
         }
+    }
+
+    /// The same tracker, but with every derivative of every pyramid level computed by OpenCV's
+    /// `buildOpticalFlowPyramid` instead of only where Lucas-Kanade reads them: the reference
+    /// the default must match exactly (tests), and the cost it saves (benches).
+    pub fn with_full_frame_derivatives(mut self) -> Self {
+        self.full_derivatives = true;
+        self.previous = None;
+        self
     }
 
     /// The configuration.
@@ -132,19 +145,8 @@ impl FlowTracker {
         let win = self.win_size();
         let max_level = self.config.lk_max_level as i32;
         let grey = frame.grey(&mut self.grey_scratch)?;
-        // Derivatives are stored with each level, so neither LK call recomputes them; the input
-        // is always copied (its bytes are borrowed only for this call).
-        video::build_optical_flow_pyramid(
-            &grey,
-            &mut self.pyramid,
-            win,
-            max_level,
-            true,
-            BORDER_REFLECT_101,
-            BORDER_CONSTANT,
-            false,
-        )?;
-        Ok(())
+        // The input is always copied into the pyramid (its bytes are borrowed only for this call).
+        self.pyramid.build(&grey, win, max_level, self.full_derivatives)
     }
 
     fn win_size(&self) -> Size {
@@ -156,7 +158,8 @@ impl FlowTracker {
     fn flow(&mut self, size: (u32, u32), boxes: &[(u64, PixelBox)]) -> opencv::Result<FlowResult> {
         let cfg = &self.config;
         let s = &mut self.scratch;
-        let prev_grey = self.prev_pyramid.get(0)?;
+        let corner_level = cfg.corner_level.min(cfg.lk_max_level);
+        let corner_image = self.prev_pyramid.image(corner_level as usize)?;
         let mut skipped = Vec::new();
         s.points.clear();
         s.jobs.clear();
@@ -165,7 +168,7 @@ impl FlowTracker {
         for (index, (track_id, bbox)) in boxes.iter().enumerate() {
             let sampled = sampling_region(bbox, size.0, size.1, cfg).and_then(|roi| {
                 s.valid_boxes.push(*bbox);
-                match sample_corners(&prev_grey, roi, cfg, &mut s.corners) {
+                match sample_corners(&corner_image, corner_level, roi, cfg, &mut s.corners) {
                     Ok(()) if s.corners.len() >= cfg.box_min_inliers as usize => Ok(()),
                     Ok(()) => Err(SkipReason::TooFewPoints),
                     Err(_) => Err(SkipReason::OpenCv),
@@ -192,9 +195,10 @@ impl FlowTracker {
             )?;
             let win = Size::new(cfg.lk_window_px as i32, cfg.lk_window_px as i32);
             let level = cfg.lk_max_level as i32;
+            self.prev_pyramid.fill_derivatives(s.points.as_slice(), win.width)?;
             video::calc_optical_flow_pyr_lk(
-                &self.prev_pyramid,
-                &self.pyramid,
+                self.prev_pyramid.levels(),
+                self.pyramid.levels(),
                 &s.points,
                 &mut s.forward,
                 &mut s.status,
@@ -205,9 +209,10 @@ impl FlowTracker {
                 0,
                 LK_MIN_EIGEN_THRESHOLD,
             )?;
+            self.pyramid.fill_derivatives(s.forward.as_slice(), win.width)?;
             video::calc_optical_flow_pyr_lk(
-                &self.pyramid,
-                &self.prev_pyramid,
+                self.pyramid.levels(),
+                self.prev_pyramid.levels(),
                 &s.forward,
                 &mut s.backward,
                 &mut s.back_status,

@@ -56,7 +56,7 @@ fn a_subpixel_shift_is_recovered_within_a_tenth_of_a_pixel() {
     for (got, want) in corners(&m.bbox).iter().zip(corners(&BOX).map(|c| map(&truth, c))) {
         assert!(dist(*got, want) < 0.1, "box corner {got:?} vs {want:?}");
     }
-    assert!(m.quality.inliers >= 20 && m.quality.inlier_ratio > 0.9, "{:?}", m.quality);
+    assert!(m.quality.inliers >= 10 && m.quality.inlier_ratio > 0.9, "{:?}", m.quality);
     // The whole image moved, so the background says the same.
     let bg = r.background.expect("background measured");
     let p = bg.map_point(40.0, 200.0).unwrap();
@@ -258,4 +258,93 @@ fn a_wild_scale_change_is_never_reported() {
     let r = track_pair(&f0, &f1, &[(1, BOX)]);
     assert!(r.measurement(1).is_none(), "{r:?}");
     assert!(r.background.is_err(), "{:?}", r.background);
+}
+
+#[test]
+fn derivatives_computed_only_where_lucas_kanade_reads_them_give_opencvs_results_exactly() {
+    // Against the reference that has OpenCV compute every derivative of every level: the same
+    // scenes, boxes in the middle, at the edges, partly outside, leaving the frame.
+    let tex = texture(W as i32 + 80, H as i32 + 80, 21, 2.0);
+    let boxes = [
+        (1, BOX),
+        (2, pb(0.0, 0.0, 60.0, 50.0)),
+        (3, pb(250.0, 180.0, 330.0, 250.0)),
+        (4, pb(-20.0, 100.0, 40.0, 170.0)),
+        (5, pb(200.0, 20.0, 300.0, 90.0)),
+    ];
+    let steps = [
+        similarity(160.0, 120.0, 0.0, 1.0, (1.7, -0.9)),
+        similarity(160.0, 120.0, 1.5, 1.02, (-3.25, 2.0)),
+        similarity(160.0, 120.0, 0.0, 1.0, (30.0, 12.0)),
+    ];
+    let mut views = vec![to_grey(&view(&tex, [1.0, 0.0, 0.0, 0.0, 1.0, 0.0], 40, W as i32, H as i32))];
+    views.extend(steps.iter().map(|m| to_grey(&view(&tex, *m, 40, W as i32, H as i32))));
+    for cfg in
+        [FlowConfig::default(), FlowConfig { lk_window_px: 15, corner_level: 0, ..FlowConfig::default() }]
+    {
+        let mut patch = FlowTracker::new(cfg.clone());
+        let mut full = FlowTracker::new(cfg).with_full_frame_derivatives();
+        let mut measured = 0;
+        for v in &views {
+            let (a, b) = (patch.track(&grey(v), &boxes), full.track(&grey(v), &boxes));
+            assert_eq!(a, b);
+            measured += a.measurements.len();
+        }
+        assert!(measured >= 6, "the scenes should measure boxes, measured {measured}");
+    }
+}
+
+/// The configuration before the speed tuning (OpenCV's LK defaults, 5 corners per 1000 px²,
+/// full-resolution corners, a 12×7 background grid).
+fn untuned() -> FlowConfig {
+    FlowConfig {
+        corners_per_1000_px2: 5.0,
+        corner_level: 0,
+        lk_window_px: 15,
+        lk_max_level: 3,
+        lk_max_iterations: 30,
+        lk_epsilon_px: 0.01,
+        background_grid_cols: 12,
+        background_grid_rows: 7,
+        ..FlowConfig::default()
+    }
+}
+
+#[test]
+fn the_tuned_defaults_recover_shift_and_similarity_within_a_tenth_of_a_pixel() {
+    // Worst box-corner and background error over six seeded scenes each shifted by up to 5.4 px
+    // and turned by up to 2° with up to 3% scale (the range of the tests above), for the
+    // defaults and the untuned configuration (printed: `-- --nocapture`). Measured when tuning:
+    // untuned 0.081 px; 16 corners per 80×80 box (the default, 4 per 1000 px²) 0.094 px; 12
+    // corners 0.105 px, which is why the default is not lower; 24 corners 0.078 px.
+    let mut worst = Vec::new();
+    for (name, cfg) in [("defaults", FlowConfig::default()), ("untuned", untuned())] {
+        let (mut box_err, mut bg_err) = (0.0f64, 0.0f64);
+        for seed in 30..36u64 {
+            let tex = texture(W as i32, H as i32, seed, 2.0);
+            let c = BOX.center();
+            let k = seed as f64 - 30.0;
+            for truth in [
+                [1.0, 0.0, 0.37 + k, 0.0, 1.0, -1.61 + 0.5 * k],
+                similarity(f64::from(c.x), f64::from(c.y), 0.4 * k, 1.0 + 0.006 * k, (1.2, -0.4 * k)),
+            ] {
+                let (f0, f1) = (to_grey(&tex), to_grey(&warp(&tex, truth)));
+                let mut t = FlowTracker::new(cfg.clone());
+                t.track(&grey(&f0), &[(1, BOX)]);
+                let r = t.track(&grey(&f1), &[(1, BOX)]);
+                let m = r.measurement(1).expect("measured");
+                for p in corners(&BOX) {
+                    box_err = box_err.max(dist(m.map_point(p.0, p.1), map(&truth, p)));
+                }
+                if let Ok(bg) = r.background {
+                    for p in [(40.0, 40.0), (280.0, 200.0)] {
+                        bg_err = bg_err.max(dist(bg.map_point(p.0, p.1).unwrap(), map(&truth, p)));
+                    }
+                }
+            }
+        }
+        println!("{name}: worst box corner error {box_err:.4} px, worst background error {bg_err:.4} px");
+        worst.push(box_err.max(bg_err));
+    }
+    assert!(worst[0] < 0.1, "tuned defaults off by {} px", worst[0]);
 }

@@ -1,0 +1,250 @@
+//! The Lucas-Kanade pyramid of one frame, with its Scharr derivatives computed only where
+//! Lucas-Kanade will read them.
+//!
+//! `calcOpticalFlowPyrLK` takes a pyramid as `[image₀, derivatives₀, image₁, derivatives₁, ...]`
+//! and reads a level's derivatives only in the window around each point it tracks *from* that
+//! image (the template; `lkpyramid.cpp`, `LKTrackerInvoker`: rows and columns
+//! `⌊p/2ˡ − (win−1)/2⌋ ..= ⌊p/2ˡ − (win−1)/2⌋ + win`). `buildOpticalFlowPyramid(withDerivatives)`
+//! computes them over every pixel of every level: at 1280×720 that is two thirds of the
+//! pyramid's cost, for a few hundred windows of 10×10 pixels. Here the images come from
+//! `buildOpticalFlowPyramid` without derivatives, and [`FlowPyramid::fill_derivatives`] writes,
+//! for the points about to be tracked, exactly the values OpenCV's `calcSharrDeriv` would
+//! (3·10·3 Scharr smoothing, differences of neighbours, reflect-101 at the image's edges, zero
+//! outside it) into a buffer laid out like OpenCV's (a `win`-pixel border). A test checks that
+//! flow results are identical to OpenCV's full-derivative pyramid.
+use opencv::core::{BORDER_CONSTANT, BORDER_REFLECT_101, CV_16SC2, Mat, Point2f, Size, Vector};
+use opencv::prelude::*;
+use opencv::video;
+
+/// Longest row segment one point's window needs (window side + 3), pixels.
+const MAX_SPAN: usize = 104;
+
+/// One frame's pyramid as Lucas-Kanade takes it.
+#[derive(Default)]
+pub(crate) struct FlowPyramid {
+    /// Level images from `buildOpticalFlowPyramid`, each a view into a bordered buffer.
+    images: Vector<Mat>,
+    /// Per level, the derivative buffer with its border (`CV_16SC2`, `win` pixels each side).
+    deriv_buffers: Vec<Mat>,
+    /// `[image₀, derivatives₀, ...]`, what `calcOpticalFlowPyrLK` is given; the derivative
+    /// entries are headers over `deriv_buffers` (no copy).
+    interleaved: Vector<Mat>,
+    /// Border of the derivative buffers, pixels (the LK window side when built).
+    border: i32,
+    /// Whether the derivatives were computed on every pixel by OpenCV (reference mode).
+    full_derivatives: bool,
+}
+
+impl FlowPyramid {
+    /// Build the pyramid of `grey` for a `win`×`win` window and `max_level` levels above full
+    /// resolution. With `full_derivatives` OpenCV computes every derivative (the reference);
+    /// otherwise none is computed until [`fill_derivatives`](Self::fill_derivatives).
+    pub(crate) fn build(
+        &mut self,
+        grey: &impl opencv::core::ToInputArray,
+        win: Size,
+        max_level: i32,
+        full_derivatives: bool,
+    ) -> opencv::Result<()> {
+        self.full_derivatives = full_derivatives;
+        if full_derivatives {
+            video::build_optical_flow_pyramid(
+                grey,
+                &mut self.interleaved,
+                win,
+                max_level,
+                true,
+                BORDER_REFLECT_101,
+                BORDER_CONSTANT,
+                false,
+            )?;
+            return Ok(());
+        }
+        video::build_optical_flow_pyramid(
+            grey,
+            &mut self.images,
+            win,
+            max_level,
+            false,
+            BORDER_REFLECT_101,
+            BORDER_CONSTANT,
+            false,
+        )?;
+        let border = win.width.max(win.height);
+        if border != self.border {
+            self.deriv_buffers.clear();
+            self.border = border;
+        }
+        self.deriv_buffers.truncate(self.images.len());
+        self.interleaved.clear();
+        for level in 0..self.images.len() {
+            let image = self.images.get(level)?;
+            let (rows, cols) = (image.rows() + 2 * border, image.cols() + 2 * border);
+            if self.deriv_buffers.get(level).is_none_or(|b| b.rows() != rows || b.cols() != cols) {
+                let buffer = Mat::zeros(rows, cols, CV_16SC2)?.to_mat()?;
+                if level < self.deriv_buffers.len() {
+                    self.deriv_buffers[level] = buffer;
+                } else {
+                    self.deriv_buffers.push(buffer);
+                }
+            }
+            let buffer = &mut self.deriv_buffers[level];
+            let step = buffer.step1(0)? * 2; // bytes per row: step1 counts i16 elements
+            // SAFETY: the header views the buffer's interior (it starts `border` rows and columns
+            // in and has the image's size, so it lies inside the buffer); the buffer lives in
+            // `self` and is only replaced together with the header (both rebuilt here).
+            let header = unsafe {
+                let origin = buffer.data_mut().add(border as usize * step + border as usize * 4);
+                Mat::new_rows_cols_with_data_unsafe(
+                    image.rows(),
+                    image.cols(),
+                    CV_16SC2,
+                    origin.cast(),
+                    step,
+                )?
+            };
+            self.interleaved.push(image);
+            self.interleaved.push(header);
+        }
+        Ok(())
+    }
+
+    /// The pyramid as `calcOpticalFlowPyrLK` takes it.
+    pub(crate) fn levels(&self) -> &Vector<Mat> {
+        &self.interleaved
+    }
+
+    /// The image of `level` (0 = full resolution).
+    pub(crate) fn image(&self, level: usize) -> opencv::Result<Mat> {
+        self.interleaved.get(2 * level)
+    }
+
+    /// Compute the derivatives Lucas-Kanade will read when tracking `points` (full-resolution
+    /// pixels) from this pyramid with a `win`-pixel window: every level, the window around each
+    /// point plus the one pixel bilinear interpolation adds. Non-finite points are skipped (LK
+    /// rejects them without reading).
+    pub(crate) fn fill_derivatives(&mut self, points: &[Point2f], win: i32) -> opencv::Result<()> {
+        if self.full_derivatives {
+            return Ok(());
+        }
+        // FlowConfig validates lk_window_px ≤ 101.
+        if win < 1 || win + 3 > MAX_SPAN as i32 {
+            return Err(opencv::Error::new(
+                opencv::core::StsOutOfRange,
+                format!("Lucas-Kanade window {win} px outside 1..={}", MAX_SPAN - 3),
+            ));
+        }
+        let half = (win - 1) as f32 * 0.5;
+        let (mut g0, mut g1, mut g2) = ([0u8; MAX_SPAN], [0u8; MAX_SPAN], [0u8; MAX_SPAN]);
+        for level in 0..self.deriv_buffers.len() {
+            let image = self.interleaved.get(2 * level)?;
+            let (rows, cols) = (image.rows(), image.cols());
+            let src = image.data();
+            let src_step = image.step1(0)? as isize;
+            let deriv = &mut self.deriv_buffers[level];
+            let dst_step = deriv.step1(0)? as isize; // i16 elements per row
+            let border = self.border as isize;
+            // SAFETY: the derivative buffer has `border` ≥ 3 pixels on every side of the image.
+            let dst_origin = unsafe { deriv.data_mut().cast::<i16>().offset(border * dst_step + border * 2) };
+            let scale = 1.0 / (1u32 << level) as f32;
+            for p in points {
+                let (x, y) = (p.x * scale - half, p.y * scale - half);
+                if !(x.is_finite() && y.is_finite()) || x.abs() > 1e6 || y.abs() > 1e6 {
+                    continue;
+                }
+                let (ix, iy) = (x.floor() as i32, y.floor() as i32);
+                let (x0, x1) = (ix.max(0), (ix + win).min(cols - 1));
+                let (y0, y1) = (iy.max(0), (iy + win).min(rows - 1));
+                if x1 < x0 || y1 < y0 {
+                    continue;
+                }
+                // Columns c − 1 ..= c + 1 for c in x0..=x1, reflect-101 at the edges.
+                let n = (x1 - x0 + 3) as usize;
+                let col = |k: usize| -> isize {
+                    let c = x0 - 1 + k as i32;
+                    let c = if c < 0 {
+                        if cols > 1 { 1 } else { 0 }
+                    } else if c >= cols {
+                        if cols > 1 { cols - 2 } else { 0 }
+                    } else {
+                        c
+                    };
+                    c as isize
+                };
+                let (first, last) = (col(0), col(n - 1));
+                let contiguous = first == (x0 - 1) as isize && last == (x1 + 1) as isize;
+                for r in y0..=y1 {
+                    // Reflect-101 at the image's edges, as calcSharrDeriv.
+                    let above = if r > 0 {
+                        r - 1
+                    } else if rows > 1 {
+                        1
+                    } else {
+                        0
+                    };
+                    let below = if r < rows - 1 {
+                        r + 1
+                    } else if rows > 1 {
+                        rows - 2
+                    } else {
+                        0
+                    };
+                    // Vertical pass: t0 = 3·(above + below) + 10·row, t1 = below − above.
+                    // SAFETY: rows `above`, `r`, `below` lie in the image, and so do the columns
+                    // read (`col` reflects them into [0, cols)); `n ≤ MAX_SPAN` (checked in
+                    // `fill_derivatives`' caller contract: win ≤ MAX_SPAN − 3).
+                    unsafe {
+                        let (s0, s1, s2) = (
+                            src.offset(above as isize * src_step),
+                            src.offset(r as isize * src_step),
+                            src.offset(below as isize * src_step),
+                        );
+                        let d = std::slice::from_raw_parts_mut(
+                            dst_origin.offset(r as isize * dst_step + x0 as isize * 2),
+                            2 * (n - 2),
+                        );
+                        if contiguous {
+                            let o = first;
+                            scharr_row(
+                                std::slice::from_raw_parts(s0.offset(o), n),
+                                std::slice::from_raw_parts(s1.offset(o), n),
+                                std::slice::from_raw_parts(s2.offset(o), n),
+                                d,
+                            );
+                        } else {
+                            // At the image's left or right edge: gather the reflected columns.
+                            for k in 0..n {
+                                let c = col(k);
+                                (g0[k], g1[k], g2[k]) = (*s0.offset(c), *s1.offset(c), *s2.offset(c));
+                            }
+                            scharr_row(&g0[..n], &g1[..n], &g2[..n], d);
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One row of OpenCV's `calcSharrDeriv`: from the rows above (`a`), at (`m`) and below (`b`),
+/// columns `c − 1 ..= c + 1` for each output column, write the interleaved `(dx, dy)` of the
+/// `d.len() / 2 = a.len() − 2` columns: `dx = t0[c+1] − t0[c−1]` with `t0 = 3·(a + b) + 10·m`,
+/// `dy = 3·(t1[c−1] + t1[c+1]) + 10·t1[c]` with `t1 = b − a`. Every value fits in an `i16`
+/// (|·| ≤ 16·255), so the arithmetic is done there, wrapping (it never wraps; this only keeps the
+/// debug build's overflow checks out of the loop so that it vectorises).
+#[inline(always)]
+fn scharr_row(a: &[u8], m: &[u8], b: &[u8], d: &mut [i16]) {
+    let n = d.len() / 2;
+    let (a, m, b) = (&a[..n + 2], &m[..n + 2], &b[..n + 2]);
+    let t0 = |k: usize| {
+        (i16::from(a[k]).wrapping_add(i16::from(b[k])))
+            .wrapping_mul(3)
+            .wrapping_add(i16::from(m[k]).wrapping_mul(10))
+    };
+    let t1 = |k: usize| i16::from(b[k]).wrapping_sub(i16::from(a[k]));
+    for (k, out) in d.chunks_exact_mut(2).enumerate() {
+        out[0] = t0(k + 2).wrapping_sub(t0(k));
+        out[1] = t1(k).wrapping_add(t1(k + 2)).wrapping_mul(3).wrapping_add(t1(k + 1).wrapping_mul(10));
+    }
+}
