@@ -22,7 +22,9 @@
 //! - [`FlowMeasurements`](ehc_core::messages::FlowMeasurements) messages (from the optical-flow
 //!   tracker, `Perceive`), one per camera frame: the previous frame's tracks moved into this
 //!   frame, and the camera's motion. Optional: without them the plugin tracks detections alone.
-//!   A frame's detections and flow are paired by `frame_id` and must arrive in the same step.
+//!   A frame's detections and flow are paired by `frame_id` and must arrive in the same step;
+//!   flow alone for a frame not newer than the last one stepped is ignored and counted
+//!   ([`AssociationState::stale_flow_frames`]).
 //! - [`ControlStep`](ehc_core::ControlStep) resource, if present: Δt of the first frame (later
 //!   frames use the difference of the messages' stamps).
 //!

@@ -23,6 +23,12 @@ pub struct AssociationState {
     pub frames: u64,
     /// Of those, frames with flow but no detections.
     pub flow_only_frames: u64,
+    /// The last frame stepped.
+    pub last_frame_id: Option<u64>,
+    /// Flow measurements ignored because their frame (without detections in the same step) was
+    /// not newer than the last frame stepped: warping by their homography again would move the
+    /// tracks twice.
+    pub stale_flow_frames: u64,
 }
 
 /// The system set of the association system (in [`EhcPhase::Associate`]); order against it with
@@ -57,6 +63,8 @@ impl Plugin for AssociationPlugin {
                 last_step: StepStats::default(),
                 frames: 0,
                 flow_only_frames: 0,
+                last_frame_id: None,
+                stale_flow_frames: 0,
             })
             .add_systems(FixedUpdate, associate.in_set(EhcPhase::Associate).in_set(AssociationSystems));
     }
@@ -98,6 +106,11 @@ fn associate(
     // Stable: detections messages of one frame id keep their order.
     frames.sort_by_key(|f| f.frame_id);
     for frame in frames {
+        if frame.detections.is_none() && state.last_frame_id.is_some_and(|last| frame.frame_id <= last) {
+            state.stale_flow_frames += 1;
+            continue;
+        }
+        state.last_frame_id = Some(frame.frame_id);
         let dt_s = state.last_stamp_s.map_or(first_dt_s, |last| frame.stamp_s - last);
         state.last_stamp_s = Some(frame.stamp_s);
         let dets = frame.detections.map(|d| d.detections.as_slice());

@@ -61,3 +61,73 @@ fn detections_become_confirmed_tracks_with_stable_ids() {
     assert!(x_of(4) > x_of(3) + 1.0 && x_of(4) < 318.0, "frame 3 at {}, frame 4 at {}", x_of(3), x_of(4));
     assert_eq!(app.world().resource::<AssociationState>().frames, 6);
 }
+
+fn flow_of(frame_id: u64, tracks: &[Track], dx: f32) -> FlowMeasurements {
+    let measurements = tracks
+        .iter()
+        .map(|t| {
+            let b = t.bbox;
+            BoxMeasurement {
+                track_id: t.id,
+                bbox: PixelBox { x_min: b.x_min + dx, x_max: b.x_max + dx, ..b },
+                affine: [1.0, 0.0, f64::from(dx), 0.0, 1.0, 0.0],
+                scale: 1.0,
+                rotation_rad: 0.0,
+                quality: FitQuality::default(),
+            }
+        })
+        .collect();
+    let homography = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    FlowMeasurements {
+        frame_id,
+        stamp_s: frame_id as f64 / 30.0,
+        previous_frame_id: frame_id.checked_sub(1),
+        background: Ok(CameraMotion { homography, quality: FitQuality::default() }),
+        measurements,
+        skipped: Vec::new(),
+    }
+}
+
+#[test]
+fn flow_messages_carry_tracks_between_detection_frames() {
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, EhcCorePlugin::simulated(30.0, 1), AssociationPlugin::default()));
+    app.init_resource::<Collected>();
+    app.add_systems(FixedUpdate, collect.in_set(EhcPhase::Decide));
+    app.update();
+    // Detections on frames 0, 3, 6; on the others only flow, which moves each box 4 px right.
+    let mut last: Vec<Track> = Vec::new();
+    for frame in 0..9u64 {
+        let x = 300.0 + 4.0 * frame as f32;
+        if frame % 3 == 0 {
+            let stamp_s = frame as f64 / 30.0;
+            app.world_mut().write_message(Detections {
+                frame_id: frame,
+                stamp_s,
+                detections: vec![elephant(x)],
+            });
+        }
+        if frame > 0 {
+            app.world_mut().write_message(flow_of(frame, &last, 4.0));
+        }
+        app.update();
+        last = app.world().resource::<Collected>().0.last().unwrap().tracks.clone();
+    }
+    // A late flow message for a frame already stepped is ignored.
+    app.world_mut().write_message(flow_of(5, &last, 4.0));
+    app.update();
+
+    let collected = &app.world().resource::<Collected>().0;
+    assert_eq!(collected.iter().map(|t| t.frame_id).collect::<Vec<_>>(), (0..9).collect::<Vec<_>>());
+    for tracks in collected {
+        let f = tracks.frame_id;
+        assert_eq!(tracks.tracks.len(), 1, "frame {f}");
+        let t = &tracks.tracks[0];
+        assert_eq!(t.id, 1);
+        assert_eq!(t.source, if f % 3 == 0 { BoxSource::Detection } else { BoxSource::Flow }, "frame {f}");
+        let truth = elephant(300.0 + 4.0 * f as f32).bbox;
+        assert!(t.bbox.iou(&truth) > 0.9, "frame {f}: {:?} vs {truth:?}", t.bbox);
+    }
+    let state = app.world().resource::<AssociationState>();
+    assert_eq!((state.frames, state.flow_only_frames, state.stale_flow_frames), (9, 6, 1));
+}

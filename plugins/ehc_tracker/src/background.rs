@@ -17,13 +17,35 @@ use crate::measurement::{CameraMotion, FitQuality, SkipReason, map_homography};
 
 /// Append the grid points of a `width`×`height` frame that are at least
 /// `background_box_margin_px` away from every box in `boxes` to `out`; returns how many.
-pub fn sample_grid(
+///
+/// The grid is `background_grid_cols × background_grid_rows`; when boxes cover so much of the
+/// frame that fewer than twice `background_min_inliers` points are left, it is sampled again
+/// twice as densely on each axis (at most twice), so a crowded frame still has a background.
+pub fn sample_grid(size: (u32, u32), boxes: &[PixelBox], cfg: &FlowConfig, out: &mut Vector<Point2f>) -> u32 {
+    let start = out.len();
+    let wanted = 2 * cfg.background_min_inliers;
+    let mut added = 0;
+    for density in [1, 2, 4] {
+        // Keep the points before `start`: truncate what the sparser grid added.
+        while out.len() > start {
+            let _ = out.remove(out.len() - 1);
+        }
+        added = sample_grid_at(size, boxes, cfg, density, out);
+        if added >= wanted {
+            break;
+        }
+    }
+    added
+}
+
+fn sample_grid_at(
     (width, height): (u32, u32),
     boxes: &[PixelBox],
     cfg: &FlowConfig,
+    density: u32,
     out: &mut Vector<Point2f>,
 ) -> u32 {
-    let (cols, rows) = (cfg.background_grid_cols, cfg.background_grid_rows);
+    let (cols, rows) = (cfg.background_grid_cols * density, cfg.background_grid_rows * density);
     let margin = cfg.background_box_margin_px;
     let (step_x, step_y) = (width as f32 / cols.max(1) as f32, height as f32 / rows.max(1) as f32);
     let mut added = 0;
@@ -129,7 +151,12 @@ mod tests {
 
     #[test]
     fn grid_skips_points_near_boxes() {
-        let cfg = FlowConfig { background_grid_cols: 4, background_grid_rows: 2, ..FlowConfig::default() };
+        let cfg = FlowConfig {
+            background_grid_cols: 4,
+            background_grid_rows: 2,
+            background_min_inliers: 3,
+            ..FlowConfig::default()
+        };
         let mut out = Vector::new();
         // Points at x = 12.5, 37.5, 62.5, 87.5 and y = 25, 75; the box covers (12.5, 25) only.
         let b = PixelBox { x_min: 5.0, y_min: 20.0, x_max: 15.0, y_max: 30.0 };
@@ -138,6 +165,20 @@ mod tests {
         assert!(!out.iter().any(|p| p.x == 12.5 && p.y == 25.0));
         assert_eq!(sample_grid((100, 100), &[], &cfg, &mut out), 8);
         assert_eq!(out.len(), 15);
+    }
+
+    #[test]
+    fn a_crowded_frame_gets_a_denser_grid() {
+        // 4×2 grid, 12 inliers needed: its 8 points are too few (< 24), the 8×4 grid's 32 do.
+        let cfg = FlowConfig { background_grid_cols: 4, background_grid_rows: 2, ..FlowConfig::default() };
+        let mut out = Vector::from_slice(&[Point2f::new(1.0, 1.0)]);
+        assert_eq!(sample_grid((100, 100), &[], &cfg, &mut out), 32);
+        assert_eq!(out.len(), 33, "the points before are kept");
+        assert_eq!(out.get(0).unwrap(), Point2f::new(1.0, 1.0));
+        // A box over the left half (with its 8 px margin): the 8×4 grid keeps 16 < 24, the 16×8 one 64.
+        let left = PixelBox { x_min: -10.0, y_min: -10.0, x_max: 45.0, y_max: 110.0 };
+        let mut out = Vector::new();
+        assert_eq!(sample_grid((100, 100), &[left], &cfg, &mut out), 64);
     }
 
     #[test]

@@ -56,7 +56,9 @@ pub struct FlowConfig {
     pub box_max_rotation_deg: f64,
     /// Smallest box side, pixels, after clipping to the frame; smaller boxes are skipped.
     pub box_min_side_px: f32,
-    /// Background sample grid columns over the whole frame (points inside boxes are dropped).
+    /// Background sample grid columns over the whole frame (points near boxes are dropped; when
+    /// fewer than `2 · background_min_inliers` are left the grid is sampled 2× and then 4× as
+    /// densely). 10×6 instead of 12×7 saves a quarter of the background's Lucas-Kanade cost.
     pub background_grid_cols: u32,
     /// Background sample grid rows.
     pub background_grid_rows: u32,
