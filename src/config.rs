@@ -11,6 +11,7 @@ use ehc_gps::GpsConfig;
 use ehc_mission::{GroundBaseConfig, MissionConfig};
 use ehc_sim::SimConfig;
 use ehc_tag_radio::TagRadioConfig;
+use ehc_tracker::FlowConfig;
 use serde::Deserialize;
 
 /// `[scenario]`: what this run is.
@@ -55,6 +56,8 @@ pub struct EhcConfig {
     pub ground_base: GroundBaseConfig,
     /// `[detector]`.
     pub detector: DetectorConfig,
+    /// `[tracker]`.
+    pub tracker: FlowConfig,
     /// `[association]`.
     pub association: AssociationConfig,
     /// `[flight]`.
@@ -92,6 +95,7 @@ impl Validate for EhcConfig {
         v.section("gps", &self.gps);
         v.section("ground_base", &self.ground_base);
         v.section("detector", &self.detector);
+        v.section("tracker", &self.tracker);
         v.section("association", &self.association);
         v.section("flight", &self.flight);
         v.section("mission", &self.mission);

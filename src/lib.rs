@@ -12,6 +12,7 @@
 //! * [`detect`] — `ehc detect` and `ehc bench detector`: the real network on an image or video.
 //! * [`render`] — `ehc render`: the simulated camera's frames and ground truth, MOTChallenge layout.
 //! * [`run`] — [`run::Simulation`] (step it yourself, as tests do) and [`run::run_scenario`].
+//! * [`track`] — `ehc track --images`: the flow + association pipeline on an image sequence.
 pub mod app;
 pub mod config;
 pub mod detect;
@@ -20,3 +21,4 @@ pub mod record;
 pub mod render;
 pub mod report;
 pub mod run;
+pub mod track;
