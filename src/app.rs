@@ -4,6 +4,7 @@ use bevy::state::app::StatesPlugin;
 use bevy::transform::TransformPlugin;
 use ehc_association::AssociationPlugin;
 use ehc_core::EhcCorePlugin;
+use ehc_detector::{DetectorError, DetectorPlugin};
 use ehc_flight::FlightEnvelopePlugin;
 use ehc_gps::GpsPlugin;
 use ehc_mission::{GroundBasePlugin, ScriptedMissionPlugin};
@@ -18,10 +19,30 @@ use crate::record::RunRecorderPlugin;
 /// `Act`. Backends are added beside it.
 pub struct EhcAutonomyPlugins<'a>(pub &'a EhcConfig);
 
+/// The detector `cfg` asks for (`[detector] backend`), with its files found from the project
+/// root: an error names the missing or wrong model, labels or runtime library.
+pub fn detector_plugin(cfg: &EhcConfig) -> Result<DetectorPlugin, DetectorError> {
+    DetectorPlugin::from_config(crate::detect::resolved(&cfg.detector))
+}
+
+/// Says why the app has no detector (it runs on without one; tracks then come from flow alone).
+#[derive(Resource, Debug, Clone)]
+pub struct DetectorUnavailable(pub String);
+
 impl EhcAutonomyPlugins<'_> {
-    /// Add the autonomy plugins to `app`.
+    /// Add the autonomy plugins to `app`. A detector that cannot be made is logged and left out
+    /// ([`DetectorUnavailable`] says why); call [`detector_plugin`] first to refuse such a run.
     pub fn add_to(&self, app: &mut App) {
         let cfg = self.0;
+        match detector_plugin(cfg) {
+            Ok(detector) => {
+                app.add_plugins(detector);
+            }
+            Err(e) => {
+                log::error!(target: "ehc", "no detector: {e}");
+                app.insert_resource(DetectorUnavailable(e.to_string()));
+            }
+        }
         app.add_plugins(TagRadioPlugin::new(cfg.tag_radio.clone()))
             .add_plugins(GpsPlugin::new(cfg.gps.clone()))
             .add_plugins(FlowTrackerPlugin { config: cfg.tracker.clone() })

@@ -29,16 +29,22 @@ fn resolve(path: &Path) -> PathBuf {
     if path.is_absolute() || path.exists() { path.to_owned() } else { project_root().join(path) }
 }
 
-/// The config's files resolved, ONNX Runtime loaded, the model checked, and a detector built.
-pub fn load_detector(
-    config: &DetectorConfig,
-) -> Result<(FrameDetector<OnnxTileInference>, LabelMap, DetectorConfig)> {
-    let config = DetectorConfig {
+/// `config` with its model, labels and library paths resolved (relative paths that do not exist
+/// from the working directory are taken from the project root; `ORT_DYLIB_PATH` applied).
+pub fn resolved(config: &DetectorConfig) -> DetectorConfig {
+    DetectorConfig {
         model: resolve(&config.model),
         labels: resolve(&config.labels),
         onnxruntime_library: resolve(&resolve_library_path(&config.onnxruntime_library)),
         ..config.clone()
-    };
+    }
+}
+
+/// The config's files resolved, ONNX Runtime loaded, the model checked, and a detector built.
+pub fn load_detector(
+    config: &DetectorConfig,
+) -> Result<(FrameDetector<OnnxTileInference>, LabelMap, DetectorConfig)> {
+    let config = resolved(config);
     let labels = LabelMap::read(&config.labels)?;
     let runtime = OnnxRuntime::load(&config.onnxruntime_library)?;
     let options = SessionOptions {

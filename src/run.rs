@@ -178,6 +178,8 @@ fn prepare_out_dir(dir: &Path) -> Result<File> {
 pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutput> {
     // Fail on an unwritable directory before simulating anything.
     let trajectory_file = options.out_dir.as_deref().map(prepare_out_dir).transpose()?;
+    // And on a detector that cannot be made (missing model, labels or runtime library).
+    crate::app::detector_plugin(config)?;
     let mut sim = Simulation::new(config);
     let every_steps = (config.core.step_hz / config.output.trajectory_rate_hz).round().max(1.0) as u64;
     if let Some(dir) = &options.out_dir {

@@ -20,6 +20,17 @@ pub enum DetectionMode {
     FullFrame,
 }
 
+/// Which network answers: the real one or its simulation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectorBackend {
+    /// SSD MobileNet v2 on ONNX Runtime, on `CameraFrame` pixels (hardware, replays).
+    #[default]
+    Onnx,
+    /// [`SimulatedSsd`](crate::simulated::SimulatedSsd) on `CameraTruth` (simulated runs).
+    Simulated,
+}
+
 /// `[detector.tiles]`: the tile layout (see [`crate::tiles`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -43,6 +54,8 @@ impl Default for TileLayoutConfig {
 #[derive(Resource, Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DetectorConfig {
+    /// `onnx` (the network on pixels) or `simulated` (its model on the simulator's truth).
+    pub backend: DetectorBackend,
     /// The ONNX model (relative paths: to the working directory).
     pub model: PathBuf,
     /// Its labels file.
@@ -83,6 +96,7 @@ pub struct DetectorConfig {
 impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
+            backend: DetectorBackend::Onnx,
             model: "assets/models/ssd_mobilenet_v2_coco_quant.onnx".into(),
             labels: "assets/models/coco_labels.txt".into(),
             onnxruntime_library: "vendor/onnxruntime/libonnxruntime.so.1.32.0".into(),

@@ -31,7 +31,7 @@
 //! The simulated detector is always synchronous, so a simulated run is deterministic for its seed.
 //!
 //! # Configuration
-//! `[detector]` ([`DetectorConfig`]): `model`, `labels`, `onnxruntime_library` (or
+//! `[detector]` ([`DetectorConfig`]): `backend = "onnx" | "simulated"`, `model`, `labels`, `onnxruntime_library` (or
 //! `ORT_DYLIB_PATH`), `execution_provider = "cpu" | "cuda" | "tensorrt"` (see [`runtime`]),
 //! `mode = "tiled" | "full_frame"`, `detect_every_n_frames = 3`, `confidence_threshold = 0.5`,
 //! `classes = ["elephant", "person", "car", "truck"]`, `nms_iou = 0.5`,
@@ -54,7 +54,8 @@
 //! app.update();
 //! assert_eq!(app.world().resource::<DetectorState>().frames_seen, 0);
 //! ```
-//! The network instead: `DetectorPlugin::onnx(config)?`, which fails with a clear
+//! [`DetectorPlugin::from_config`] picks by `backend`; the network directly:
+//! `DetectorPlugin::onnx(config)?`, which fails with a clear
 //! [`DetectorError`] when the runtime library, the model or the labels are missing or wrong.
 
 pub mod config;
@@ -72,7 +73,7 @@ pub mod scheduler;
 pub mod simulated;
 pub mod tiles;
 
-pub use config::{DetectionMode, DetectorConfig, TileLayoutConfig};
+pub use config::{DetectionMode, DetectorBackend, DetectorConfig, TileLayoutConfig};
 pub use detector::{
     DetectionRun, DetectorStats, FrameDetector, FrameInput, OnnxTileInference, StageTimes, TileInference,
 };

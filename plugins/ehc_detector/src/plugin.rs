@@ -121,6 +121,14 @@ impl DetectorPlugin {
         })
     }
 
+    /// The backend `config.backend` names (see [`Self::onnx`] and [`Self::simulated`]).
+    pub fn from_config(config: DetectorConfig) -> Result<Self, DetectorError> {
+        match config.backend {
+            crate::config::DetectorBackend::Onnx => Self::onnx(config),
+            crate::config::DetectorBackend::Simulated => Self::simulated(config),
+        }
+    }
+
     /// Any [`TileInference`] on `input`, synchronous (for tests and other models).
     pub fn with_inference(
         config: DetectorConfig,

@@ -81,6 +81,7 @@ fn publish_camera_frame(
     world: Res<WorldConfig>,
     step: Res<ControlStep>,
     mut out: MessageWriter<CameraFrame>,
+    mut truth_out: MessageWriter<ehc_core::messages::CameraTruth>,
 ) {
     if !step.index.is_multiple_of(camera.steps_per_frame) {
         return;
@@ -113,6 +114,14 @@ fn publish_camera_frame(
         &Scene { elephants: &poses, lighting, markers: &[] },
         camera.next_frame_id,
     );
+    // The same truth as a message, for simulated sensors (the simulated detector) downstream.
+    truth_out.write(ehc_core::messages::CameraTruth {
+        frame_id: camera.next_frame_id,
+        stamp_s,
+        width: frame.width,
+        height: frame.height,
+        objects: frame.gt.iter().map(truth_object).collect(),
+    });
     *truth = CameraTruth { frame_id: camera.next_frame_id, stamp_s, pose: Some(pose), boxes: frame.gt };
     out.write(CameraFrame {
         frame_id: camera.next_frame_id,
@@ -122,4 +131,14 @@ fn publish_camera_frame(
         rgb: Arc::from(frame.rgb),
     });
     camera.next_frame_id += 1;
+}
+
+/// A rendered box as the cross-plugin truth: COCO class 21 (elephant), the box's pixel extent.
+fn truth_object(b: &GtBox) -> ehc_core::messages::TruthObject {
+    ehc_core::messages::TruthObject {
+        id: u64::from(b.id),
+        class_id: 21,
+        bbox: PixelBox { x_min: b.x as f32, y_min: b.y as f32, x_max: (b.x + b.w) as f32, y_max: (b.y + b.h) as f32 },
+        visible_fraction: b.visibility(),
+    }
 }
