@@ -46,7 +46,12 @@ impl FlowPyramid {
         max_level: i32,
         full_derivatives: bool,
     ) -> opencv::Result<()> {
-        self.full_derivatives = full_derivatives;
+        if full_derivatives != self.full_derivatives {
+            // The two layouts share nothing: OpenCV must not write through our headers.
+            self.interleaved.clear();
+            self.deriv_buffers.clear();
+            self.full_derivatives = full_derivatives;
+        }
         if full_derivatives {
             video::build_optical_flow_pyramid(
                 grey,
@@ -70,13 +75,14 @@ impl FlowPyramid {
             BORDER_CONSTANT,
             false,
         )?;
+        // Drop the headers before the buffers they view.
+        self.interleaved.clear();
         let border = win.width.max(win.height);
         if border != self.border {
             self.deriv_buffers.clear();
             self.border = border;
         }
         self.deriv_buffers.truncate(self.images.len());
-        self.interleaved.clear();
         for level in 0..self.images.len() {
             let image = self.images.get(level)?;
             let (rows, cols) = (image.rows() + 2 * border, image.cols() + 2 * border);
