@@ -70,7 +70,7 @@ pub mod config;
 pub mod image;
 pub mod measurement;
 mod plugin;
-mod pyramid;
+pub mod pyramid;
 pub mod sequence;
 pub mod tracker;
 

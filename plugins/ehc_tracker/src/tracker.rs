@@ -3,15 +3,17 @@
 //! Per frame: the grey image's Lucas-Kanade pyramid is built once and kept for the next frame;
 //! its Scharr derivatives are computed only in the windows Lucas-Kanade reads
 //! ([`crate::pyramid`]): around this frame's sample points before the forward pass (on the
-//! previous frame's pyramid) and around their tracked positions before the backward pass. Points are sampled in the *previous* frame (corners in each box, a grid in the
-//! background) and tracked by one batched pyramidal Lucas-Kanade call to this frame and one back
+//! previous frame's pyramid) and around their tracked positions before the backward pass.
+//! Points are sampled in the *previous* frame (corners in each box, a grid in the background)
+//! and tracked by one batched pyramidal Lucas-Kanade call to this frame and one back
 //! (Bouguet's pyramidal LK as `calcOpticalFlowPyrLK`); a point is kept only if both directions
 //! converged, it landed inside this frame and its round trip ends within `fb_max_error_px` of
 //! where it started (Kalal et al. 2010). Each box then gets its similarity
 //! ([`crate::box_flow`]) and the background its homography ([`crate::background`]).
 //!
-//! Every buffer (pyramids, point lists, masks) lives in the tracker and is reused, so a frame of
-//! the same size allocates only the returned [`FlowResult`]'s vectors.
+//! Every buffer (pyramids and their derivative buffers, point lists, masks) lives in the tracker
+//! and is reused, so a frame of the same size allocates little on our side: the returned
+//! [`FlowResult`]'s vectors and a few `Mat` headers (OpenCV's own calls allocate internally).
 use std::ops::Range;
 
 use ehc_core::messages::PixelBox;
