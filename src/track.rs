@@ -91,7 +91,7 @@ pub fn track_image_sequence(
         });
         if (frame - 1).is_multiple_of(detect_every) {
             let detections = std::mem::take(&mut by_frame[frame as usize]);
-            world.write_message(Detections { frame_id, stamp_s, detections });
+            world.write_message(Detections { frame_id, stamp_s, detections, covered: Vec::new() });
             stats.detection_frames += 1;
         }
         app.update();

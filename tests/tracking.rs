@@ -48,7 +48,7 @@ fn flow_carries_the_track_between_detections_every_third_frame() {
             let [x_min, y_min, x_max, y_max] = scene.truth(k);
             let bbox = PixelBox { x_min, y_min, x_max, y_max };
             let detections = vec![Detection { bbox, class_id: 21, score: 0.95 }];
-            app.world_mut().write_message(Detections { frame_id, stamp_s, detections });
+            app.world_mut().write_message(Detections { frame_id, stamp_s, detections, covered: Vec::new() });
         }
         app.update();
     }

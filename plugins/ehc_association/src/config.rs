@@ -28,6 +28,9 @@ pub struct AssociationConfig {
     pub confirm_hits: u32,
     /// A confirmed track is deleted after this many frames without a matched detection.
     pub max_age_frames: u32,
+    /// When the detector reports which regions it looked at (one tile per run), a confirmed track
+    /// is deleted after this many looks at its region without a match instead.
+    pub max_missed_looks: u32,
     /// Mahalanobis gate: largest squared distance for a pair to be matched.
     pub gate_mahalanobis_sq: f64,
     /// IoU gate: smallest IoU between predicted and detected box for a pair to be matched (0..1).
@@ -57,6 +60,7 @@ impl Default for AssociationConfig {
             min_birth_score: 0.9,
             confirm_hits: 3,
             max_age_frames: 12,
+            max_missed_looks: 4,
             gate_mahalanobis_sq: CHI2_095_4DOF,
             gate_min_iou: 0.3,
             measurement_std_per_extent: 0.2,
@@ -100,6 +104,7 @@ impl Validate for AssociationConfig {
         }
         v.range("confirm_hits", f64::from(self.confirm_hits), 1.0, 1000.0);
         v.range("max_age_frames", f64::from(self.max_age_frames), 1.0, 100_000.0);
+        v.range("max_missed_looks", f64::from(self.max_missed_looks), 1.0, 100_000.0);
         v.above("gate_mahalanobis_sq", self.gate_mahalanobis_sq, 0.0);
         v.range("gate_min_iou", f64::from(self.gate_min_iou), 0.0, 1.0);
         v.above("measurement_std_per_extent", self.measurement_std_per_extent, 0.0);
@@ -144,7 +149,7 @@ mod tests {
     #[test]
     fn parses_from_toml_and_rejects_unknown_keys() {
         let text = String::from(
-            "coupling_lambda = 0.5\nmin_detection_score = 0.2\nmin_birth_score = 0.5\nconfirm_hits = 2\nmax_age_frames = 9\n\
+            "coupling_lambda = 0.5\nmin_detection_score = 0.2\nmin_birth_score = 0.5\nconfirm_hits = 2\nmax_age_frames = 9\nmax_missed_looks = 4\n\
                gate_mahalanobis_sq = 9.4877\ngate_min_iou = 0.3\nmeasurement_std_per_extent = 0.1\n\
                position_std_per_extent_sqrt_s = 0.2\nacceleration_std_per_extent = 1.0\n\
                initial_velocity_std_per_extent = 2.0\nflow_measurement_std_per_extent = 0.05\n",

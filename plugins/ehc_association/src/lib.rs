@@ -48,6 +48,8 @@
 //!   tracks; weaker ones only extend tracks (ByteTrack's two stages).
 //! - `confirm_hits = 3`: matched detections for a track to be confirmed.
 //! - `max_age_frames = 12`: misses in a row before a confirmed track is deleted.
+//! - `max_missed_looks = 4`: the same when `Detections` names the regions it covered (a tiled
+//!   detector): only looks at the track's region without a match count.
 //! - `gate_mahalanobis_sq = 9.4877`: χ²(4) 95% quantile.
 //! - `gate_min_iou = 0.3`: SORT's IoU threshold.
 //! - `measurement_std_per_extent = 0.2`, `position_std_per_extent_sqrt_s = 0.3`,
@@ -90,7 +92,7 @@
 //! app.update();
 //! let bbox = PixelBox { x_min: 10.0, y_min: 20.0, x_max: 50.0, y_max: 60.0 };
 //! let detections = vec![Detection { bbox, class_id: 21, score: 0.95 }];
-//! app.world_mut().write_message(Detections { frame_id: 0, stamp_s: 0.0, detections });
+//! app.world_mut().write_message(Detections { frame_id: 0, stamp_s: 0.0, detections, covered: vec![] });
 //! app.update();
 //! assert_eq!(app.world().resource::<AssociationState>().tracker.len(), 1);
 //! ```

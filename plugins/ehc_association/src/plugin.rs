@@ -114,7 +114,8 @@ fn associate(
         let dt_s = state.last_stamp_s.map_or(first_dt_s, |last| frame.stamp_s - last);
         state.last_stamp_s = Some(frame.stamp_s);
         let dets = frame.detections.map(|d| d.detections.as_slice());
-        state.last_step = state.tracker.step_frame(dt_s, dets, frame.flow);
+        let covered = frame.detections.map_or(&[][..], |d| d.covered.as_slice());
+        state.last_step = state.tracker.step_frame_covered(dt_s, dets, covered, frame.flow);
         state.frames += 1;
         state.flow_only_frames += u64::from(dets.is_none());
         tracks.write(Tracks {

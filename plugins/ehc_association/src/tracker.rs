@@ -32,7 +32,7 @@
 //! has grown large. Among allowed pairs, the least total `d²` is the most likely joint assignment
 //! under the filter's Gaussian model (up to the `ln|S|` terms, which do not depend on which
 //! detection a matched track gets).
-use ehc_core::messages::{BoxSource, Detection, FlowMeasurements, Track};
+use ehc_core::messages::{BoxSource, Detection, FlowMeasurements, PixelBox, Track};
 use nalgebra::Matrix3;
 
 use crate::assignment::HungarianSolver;
@@ -48,6 +48,8 @@ struct TrackSlot {
     age_frames: u32,
     hits: u32,
     frames_since_detection: u32,
+    /// Detector looks at the track's region without a match since its last detection.
+    missed_looks: u32,
     confirmed: bool,
     source: BoxSource,
     last_detection_score: f32,
@@ -188,7 +190,7 @@ impl Tracker {
         detections: &[Detection],
         camera_motion: Option<&Matrix3<f64>>,
     ) -> StepStats {
-        self.advance(dt_s, Some(detections), camera_motion, None)
+        self.advance(dt_s, Some(detections), &[], camera_motion, None)
     }
 
     /// Advance by one frame of the flow pipeline (the paper's figure, unrolled): optical flow on
@@ -206,7 +208,11 @@ impl Tracker {
     ///    rejected poorly supported or implausible fits.
     /// 4. Only on frames with detections are tracks confirmed, deleted (a tentative track that
     ///    missed, a confirmed one `max_age_frames` frames after its last detection) and born; on
-    ///    a flow-only frame every track lives on.
+    ///    a flow-only frame every track lives on. With [`step_frame_covered`](Self::step_frame_covered)
+    ///    and the detector's covered regions, only tracks whose predicted centre lies in them were
+    ///    looked for: a track elsewhere is not missed, and a confirmed track is deleted after
+    ///    `max_missed_looks` looks without a match (frames do not count while nobody looks), and
+    ///    any track `max_age_frames × max_missed_looks` frames after its last detection.
     ///
     /// Without `flow` and with `detections`, this is exactly [`step`](Self::step) without a
     /// homography (the MOT15 detections-only path).
@@ -216,14 +222,27 @@ impl Tracker {
         detections: Option<&[Detection]>,
         flow: Option<&FlowMeasurements>,
     ) -> StepStats {
+        self.step_frame_covered(dt_s, detections, &[], flow)
+    }
+
+    /// [`step_frame`](Self::step_frame) when the detector looked only at `covered` regions of
+    /// the frame (e.g. one scheduled tile); empty `covered` means the whole frame.
+    pub fn step_frame_covered(
+        &mut self,
+        dt_s: f64,
+        detections: Option<&[Detection]>,
+        covered: &[PixelBox],
+        flow: Option<&FlowMeasurements>,
+    ) -> StepStats {
         let homography = flow.and_then(FlowMeasurements::homography).map(|h| Matrix3::from_row_slice(&h));
-        self.advance(dt_s, detections, homography.as_ref(), flow)
+        self.advance(dt_s, detections, covered, homography.as_ref(), flow)
     }
 
     fn advance(
         &mut self,
         dt_s: f64,
         detections: Option<&[Detection]>,
+        covered: &[PixelBox],
         camera_motion: Option<&Matrix3<f64>>,
         flow: Option<&FlowMeasurements>,
     ) -> StepStats {
@@ -271,10 +290,33 @@ impl Tracker {
         }
 
         let before = self.tracks.len();
-        let max_age = self.config.max_age_frames;
-        self.tracks.retain(|t| {
-            t.frames_since_detection == 0 || (t.confirmed && t.frames_since_detection <= max_age)
-        });
+        if covered.is_empty() {
+            let max_age = self.config.max_age_frames;
+            self.tracks.retain(|t| {
+                t.frames_since_detection == 0 || (t.confirmed && t.frames_since_detection <= max_age)
+            });
+        } else {
+            // Only tracks the detector looked for can have been missed.
+            let max_missed = self.config.max_missed_looks;
+            for t in &mut self.tracks {
+                let c = t.filter.pixel_box().center();
+                let looked = covered
+                    .iter()
+                    .any(|r| c.x >= r.x_min && c.x < r.x_max && c.y >= r.y_min && c.y < r.y_max);
+                if t.frames_since_detection == 0 {
+                    t.missed_looks = 0;
+                } else if looked {
+                    t.missed_looks = t.missed_looks.saturating_add(1);
+                }
+            }
+            // And, looked at or not (a track that left every tile), after max_age × max_missed
+            // frames without a detection.
+            let max_frames = self.config.max_age_frames.saturating_mul(max_missed);
+            self.tracks.retain(|t| {
+                (t.missed_looks == 0 || (t.confirmed && t.missed_looks <= max_missed))
+                    && t.frames_since_detection <= max_frames
+            });
+        }
         stats.deleted = before - self.tracks.len();
 
         for u in self.usable.iter().filter(|u| u.strong && !u.matched) {
@@ -286,6 +328,7 @@ impl Tracker {
                 age_frames: 0,
                 hits: 1,
                 frames_since_detection: 0,
+                missed_looks: 0,
                 confirmed: self.config.confirm_hits <= 1,
                 source: BoxSource::Detection,
                 last_detection_score: det.score,
@@ -669,5 +712,38 @@ mod tests {
         let t = tracker.tracks().next().unwrap();
         assert_eq!(t.source, BoxSource::Prediction);
         assert!(t.bbox.x_min.is_finite() && t.corner_variance().iter().all(|v| v.is_finite()), "{t:?}");
+    }
+
+    #[test]
+    fn with_covered_regions_only_looks_at_a_track_count_as_misses() {
+        let config = AssociationConfig { min_birth_score: 0.5, ..AssociationConfig::default() };
+        let mut tracker = Tracker::new(config.clone());
+        let b = PixelBox { x_min: 100.0, y_min: 100.0, x_max: 160.0, y_max: 150.0 };
+        let det = [Detection { bbox: b, class_id: 21, score: 0.95 }];
+        let here = [PixelBox { x_min: 0.0, y_min: 0.0, x_max: 400.0, y_max: 300.0 }];
+        let elsewhere = [PixelBox { x_min: 800.0, y_min: 400.0, x_max: 1280.0, y_max: 720.0 }];
+        for _ in 0..config.confirm_hits {
+            tracker.step_frame_covered(1.0 / 30.0, Some(&det), &here, None);
+        }
+        assert!(tracker.tracks().all(|t| t.confirmed));
+        // The detector looks elsewhere for 30 runs: the track is not missed (max_age_frames is 12).
+        for _ in 0..30 {
+            tracker.step_frame_covered(1.0 / 30.0, Some(&[]), &elsewhere, None);
+        }
+        assert_eq!(tracker.len(), 1, "a track the detector did not look for was deleted");
+        // Looked at and not found: deleted after max_missed_looks looks.
+        for look in 1..=config.max_missed_looks {
+            tracker.step_frame_covered(1.0 / 30.0, Some(&[]), &here, None);
+            assert_eq!(tracker.len(), 1, "deleted after only {look} looks");
+        }
+        tracker.step_frame_covered(1.0 / 30.0, Some(&[]), &here, None);
+        assert_eq!(tracker.len(), 0);
+        // A tentative track looked at and missed goes at once; one not looked at stays.
+        let mut tracker = Tracker::new(config);
+        tracker.step_frame_covered(1.0 / 30.0, Some(&det), &here, None);
+        tracker.step_frame_covered(1.0 / 30.0, Some(&[]), &elsewhere, None);
+        assert_eq!(tracker.len(), 1);
+        tracker.step_frame_covered(1.0 / 30.0, Some(&[]), &here, None);
+        assert_eq!(tracker.len(), 0);
     }
 }

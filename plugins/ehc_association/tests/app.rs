@@ -33,6 +33,7 @@ fn detections_become_confirmed_tracks_with_stable_ids() {
         let x = 300.0 + 4.0 * frame as f32;
         let detections = if frame == 4 { vec![] } else { vec![elephant(x), elephant(x + 600.0)] };
         app.world_mut().write_message(Detections {
+            covered: Vec::new(),
             frame_id: frame,
             stamp_s: frame as f64 * dt_s,
             detections,
@@ -102,6 +103,7 @@ fn flow_messages_carry_tracks_between_detection_frames() {
         if frame % 3 == 0 {
             let stamp_s = frame as f64 / 30.0;
             app.world_mut().write_message(Detections {
+                covered: Vec::new(),
                 frame_id: frame,
                 stamp_s,
                 detections: vec![elephant(x)],

@@ -136,6 +136,8 @@ pub struct DetectionRun {
     pub tiles: Vec<usize>,
     /// Merged, filtered detections in frame pixels, best first.
     pub detections: Vec<Detection>,
+    /// The processed regions (the tiles' rectangles; the whole frame for a full-frame pass).
+    pub covered: Vec<PixelBox>,
 }
 
 /// Counters over a detector's life.
@@ -322,6 +324,10 @@ impl<I: TileInference> FrameDetector<I> {
         overhead += t0.elapsed();
         self.stats.overhead += overhead;
         self.stats.detections += detections.len() as u64;
-        Ok(DetectionRun { frame_id: frame.frame_id, tiles, detections })
+        let covered = match self.grid.as_ref() {
+            Some(grid) if !tiles.is_empty() => tiles.iter().map(|&i| grid.tiles()[i].as_box()).collect(),
+            _ => vec![TileRect::full(frame.width, frame.height).as_box()],
+        };
+        Ok(DetectionRun { frame_id: frame.frame_id, tiles, detections, covered })
     }
 }

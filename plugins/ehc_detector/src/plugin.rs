@@ -289,7 +289,12 @@ fn publish(
 ) {
     match result {
         Ok(run) => {
-            detections.write(Detections { frame_id: run.frame_id, stamp_s, detections: run.detections });
+            detections.write(Detections {
+                frame_id: run.frame_id,
+                stamp_s,
+                detections: run.detections,
+                covered: run.covered,
+            });
         }
         Err(e) => {
             state.errors += 1;

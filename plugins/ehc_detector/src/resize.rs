@@ -123,7 +123,8 @@ impl TileResizer {
         debug_assert!(frame.len() >= (frame_width * (tile.y_end())) as usize * 3);
         let key = (tile.width, tile.height, out_width, out_height);
         if self.key != Some(key) {
-            (self.x_taps, self.x_offsets, self.x_weights) = AxisWeights::new(tile.width, out_width, X_BITS).dense();
+            (self.x_taps, self.x_offsets, self.x_weights) =
+                AxisWeights::new(tile.width, out_width, X_BITS).dense();
             self.y_weights = AxisWeights::new(tile.height, out_height, Y_BITS);
             self.key = Some(key);
         }
@@ -170,7 +171,8 @@ const ROUND: u32 = 1 << (SHIFT - 1);
 fn horizontal<const K: usize>(rows: &[u16], tw3: usize, offsets: &[u32], weights: &[u32], out: &mut [u8]) {
     let ow3 = offsets.len() / K * 3;
     for (src, dst) in rows.chunks_exact(tw3).zip(out.chunks_exact_mut(ow3)) {
-        for ((px, o), w) in dst.chunks_exact_mut(3).zip(offsets.chunks_exact(K)).zip(weights.chunks_exact(K)) {
+        for ((px, o), w) in dst.chunks_exact_mut(3).zip(offsets.chunks_exact(K)).zip(weights.chunks_exact(K))
+        {
             let (mut r, mut g, mut b) = (ROUND, ROUND, ROUND);
             for j in 0..K {
                 let at = o[j] as usize;
@@ -190,7 +192,8 @@ fn horizontal<const K: usize>(rows: &[u16], tw3: usize, offsets: &[u32], weights
 fn horizontal_any(rows: &[u16], tw3: usize, k: usize, offsets: &[u32], weights: &[u32], out: &mut [u8]) {
     let ow3 = offsets.len() / k * 3;
     for (src, dst) in rows.chunks_exact(tw3).zip(out.chunks_exact_mut(ow3)) {
-        for ((px, o), w) in dst.chunks_exact_mut(3).zip(offsets.chunks_exact(k)).zip(weights.chunks_exact(k)) {
+        for ((px, o), w) in dst.chunks_exact_mut(3).zip(offsets.chunks_exact(k)).zip(weights.chunks_exact(k))
+        {
             let (mut r, mut g, mut b) = (ROUND, ROUND, ROUND);
             for (&at, &w) in o.iter().zip(w) {
                 let at = at as usize;

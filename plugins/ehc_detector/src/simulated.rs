@@ -28,6 +28,8 @@
 //!   to that point (occluded objects are SSD's other known failure).
 //! - `box_jitter_std = 0.04`: SSD's boxes typically overlap the truth with IoU ≈ 0.8 (COCO AP₇₅
 //!   is well below AP₅₀), about 4% of a side per corner.
+//! - `score_max = 0.97`: the model scores clear, large objects 0.9–0.99 (vtest's persons 0.93–0.95,
+//!   `tests/real_model.rs`), so most large elephants pass the association's 0.9 birth threshold.
 //! - `false_positives_per_tile = 0.01`, class `elephant`: about one false elephant every 100 tiles
 //!   (3 s of flight at the default schedule) above the 0.5 threshold; the association's
 //!   confirmation rule has to reject them.
@@ -76,7 +78,7 @@ impl Default for SimulatedDetectorConfig {
             size_width_px: 4.0,
             min_visible_fraction: 0.2,
             box_jitter_std: 0.04,
-            score_max: 0.9,
+            score_max: 0.97,
             score_noise_std: 0.05,
             false_positives_per_tile: 0.01,
             false_positive_class_id: crate::labels::ELEPHANT_CLASS_ID,

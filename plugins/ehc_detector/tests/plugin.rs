@@ -44,7 +44,12 @@ fn run(seed: u64, frames: u64, tracked: Option<PixelBox>) -> (Vec<Detections>, V
                 frames_since_detection: 0,
                 confirmed: true,
                 source: BoxSource::Detection,
-                corner_variance: [1.0; 4],
+                corner_covariance: [
+                    [1.0, 0.0, 0.0, 0.0],
+                    [0.0, 1.0, 0.0, 0.0],
+                    [0.0, 0.0, 1.0, 0.0],
+                    [0.0, 0.0, 0.0, 1.0],
+                ],
             };
             app.world_mut().write_message(Tracks { frame_id, stamp_s: 0.0, tracks: vec![track] });
         }

@@ -138,7 +138,12 @@ fn truth_object(b: &GtBox) -> ehc_core::messages::TruthObject {
     ehc_core::messages::TruthObject {
         id: u64::from(b.id),
         class_id: 21,
-        bbox: PixelBox { x_min: b.x as f32, y_min: b.y as f32, x_max: (b.x + b.w) as f32, y_max: (b.y + b.h) as f32 },
+        bbox: PixelBox {
+            x_min: b.x as f32,
+            y_min: b.y as f32,
+            x_max: (b.x + b.w) as f32,
+            y_max: (b.y + b.h) as f32,
+        },
         visible_fraction: b.visibility(),
     }
 }

@@ -67,6 +67,9 @@ pub struct Detections {
     pub stamp_s: StampS,
     /// The detections.
     pub detections: Vec<Detection>,
+    /// The regions of the frame the detector looked at (e.g. the scheduled tile); empty means the
+    /// whole frame. A track outside them was not looked for, so it has not been missed.
+    pub covered: Vec<PixelBox>,
 }
 
 /// Where a track's box in this frame came from.
