@@ -199,20 +199,26 @@ fn run(cli: Cli) -> Result<()> {
                 overlay: overlay && !bench,
             };
             let s = ehc::render::render_sequence(&cfg, &options)?;
-            let mut ms = s.render_ms.clone();
-            ms.sort_by(f64::total_cmp);
-            let mean = ms.iter().sum::<f64>() / ms.len() as f64;
             println!(
                 "{} frames {}x{}, {} ground-truth boxes; ground baked in {:.2} s",
                 s.frames, cfg.sim.camera.width_px, cfg.sim.camera.height_px, s.boxes, s.bake_s
             );
-            println!(
-                "render time per frame (one core): median {:.2} ms, mean {:.2} ms, min {:.2} ms, max {:.2} ms",
-                ms[ms.len() / 2],
-                mean,
-                ms[0],
-                ms[ms.len() - 1]
-            );
+            for (what, times) in
+                [("wall", &s.render_ms), ("CPU time of the one rendering thread", &s.render_cpu_ms)]
+            {
+                if times.is_empty() {
+                    continue;
+                }
+                let mut ms = times.clone();
+                ms.sort_by(f64::total_cmp);
+                println!(
+                    "render ms/frame ({what}): median {:.2}, mean {:.2}, min {:.2}, max {:.2}",
+                    ms[ms.len() / 2],
+                    ms.iter().sum::<f64>() / ms.len() as f64,
+                    ms[0],
+                    ms[ms.len() - 1]
+                );
+            }
             for f in &s.files {
                 println!("wrote {}", f.display());
             }

@@ -41,8 +41,11 @@ pub struct RenderSummary {
     pub boxes: usize,
     /// Seconds to bake the ground texture (once per seed).
     pub bake_s: f64,
-    /// Milliseconds per frame of the renderer alone (no simulation, no PNG), each frame.
+    /// Milliseconds per frame of the renderer alone (no simulation, no PNG), each frame: wall.
     pub render_ms: Vec<f64>,
+    /// The same, CPU time of the rendering thread (Linux; empty elsewhere): what one core
+    /// spends, whatever else the machine runs.
+    pub render_cpu_ms: Vec<f64>,
     /// Files written.
     pub files: Vec<PathBuf>,
 }
@@ -106,6 +109,7 @@ pub fn render_sequence(cfg: &EhcConfig, options: &RenderOptions) -> Result<Rende
     let mut gait = GaitTracker::default();
     let mut gt_text = String::new();
     let mut render_ms = Vec::with_capacity(options.frames as usize);
+    let mut render_cpu_ms = Vec::with_capacity(options.frames as usize);
     let mut boxes = 0;
     for k in 0..options.frames {
         if k > 0 {
@@ -115,10 +119,13 @@ pub fn render_sequence(cfg: &EhcConfig, options: &RenderOptions) -> Result<Rende
         }
         let (pose, elephants, lighting) =
             scene_inputs(&sim, &mut gait, if k > 0 { frame_dt as f32 } else { 0.0 });
-        let t = Instant::now();
+        let (t, cpu) = (Instant::now(), thread_cpu_ns());
         let frame =
             renderer.render(&pose, &Scene { elephants: &elephants, lighting, markers: &[] }, u64::from(k));
         render_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        if let (Some(a), Some(b)) = (cpu, thread_cpu_ns()) {
+            render_cpu_ms.push(b.saturating_sub(a) as f64 * 1e-6);
+        }
         boxes += frame.gt.len();
         for b in &frame.gt {
             writeln!(gt_text, "{}", b.mot_line(u64::from(k) + 1)).expect("writing to a String");
@@ -153,7 +160,13 @@ pub fn render_sequence(cfg: &EhcConfig, options: &RenderOptions) -> Result<Rende
         fs::write(&seqinfo, text).with_context(|| format!("cannot write {}", seqinfo.display()))?;
         files.push(seqinfo);
     }
-    Ok(RenderSummary { frames: options.frames, boxes, bake_s, render_ms, files })
+    Ok(RenderSummary { frames: options.frames, boxes, bake_s, render_ms, render_cpu_ms, files })
+}
+
+/// CPU time this thread has run, nanoseconds (Linux's `/proc/thread-self/schedstat`).
+fn thread_cpu_ns() -> Option<u64> {
+    let text = fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    text.split_whitespace().next()?.parse().ok()
 }
 
 /// Write `frame` as an 8-bit RGB PNG.

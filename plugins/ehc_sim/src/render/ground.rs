@@ -10,12 +10,28 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 /// A square, power-of-two, wrapping RGB texture with its mip chain (RGBX packed in `u32`).
+///
+/// Texels are stored in Morton (Z) order, so texels near each other in any direction are near
+/// each other in memory: an image row crosses the ground texture in any direction, and with
+/// row-major storage every pixel of a row walking along the texture's columns would miss the
+/// cache (and the TLB, in a 16 MB texture).
 #[derive(Debug, Clone)]
 pub struct MipTexture {
-    /// Level 0 first; level `k` is `side >> k` texels wide.
+    /// Level 0 first; level `k` is `side >> k` texels wide; Morton order.
     pub levels: Vec<Vec<u32>>,
     /// Side of level 0, texels.
     pub side: u32,
+    /// `spread[x]`: the bits of `x` spread to the even bit positions.
+    spread: Vec<u32>,
+}
+
+/// The bits of `x` (< 2^16) on the even bit positions.
+fn spread_bits(x: u32) -> u32 {
+    let mut v = x & 0xFFFF;
+    v = (v | (v << 8)) & 0x00FF_00FF;
+    v = (v | (v << 4)) & 0x0F0F_0F0F;
+    v = (v | (v << 2)) & 0x3333_3333;
+    (v | (v << 1)) & 0x5555_5555
 }
 
 /// RGB bytes into one `u32`.
@@ -31,13 +47,13 @@ pub fn channel(t: u32, c: u32) -> f32 {
 }
 
 impl MipTexture {
-    /// The texture with `level0` (side × side) and its box-filtered mips down to 1 × 1.
+    /// The texture with row-major `level0` (side × side) and its box-filtered mips down to 1 × 1.
     pub fn new(level0: Vec<u32>, side: u32) -> Self {
         assert!(side.is_power_of_two() && level0.len() == (side * side) as usize);
-        let mut levels = vec![level0];
+        let mut rows = vec![level0];
         let mut s = side;
         while s > 1 {
-            let prev = levels.last().expect("level 0 exists");
+            let prev = rows.last().expect("level 0 exists");
             let n = s / 2;
             let mut next = Vec::with_capacity((n * n) as usize);
             for y in 0..n {
@@ -51,29 +67,47 @@ impl MipTexture {
                     next.push(pack(rgb));
                 }
             }
-            levels.push(next);
+            rows.push(next);
             s = n;
         }
-        Self { levels, side }
+        let spread: Vec<u32> = (0..side).map(spread_bits).collect();
+        let levels = rows
+            .into_iter()
+            .enumerate()
+            .map(|(k, row_major)| {
+                let s = side >> k;
+                let mut z = vec![0u32; row_major.len()];
+                for y in 0..s {
+                    for x in 0..s {
+                        z[(spread[x as usize] | (spread[y as usize] << 1)) as usize] =
+                            row_major[(y * s + x) as usize];
+                    }
+                }
+                z
+            })
+            .collect();
+        Self { levels, side, spread }
+    }
+
+    /// The texel at `(x, y)` of `level` (no wrapping).
+    #[inline(always)]
+    pub fn texel(&self, level: usize, x: u32, y: u32) -> u32 {
+        self.levels[level][(self.spread[x as usize] | (self.spread[y as usize] << 1)) as usize]
     }
 
     /// Bilinear sample of `level` at texel coordinates `(u, v)` of that level (wrapping), RGB.
     #[inline(always)]
     pub fn bilinear(&self, level: usize, u: f32, v: f32) -> [f32; 3] {
-        let tex = &self.levels[level];
         let mask = (self.side >> level) as i32 - 1;
-        let shift = (self.side >> level).trailing_zeros();
         let (u, v) = (u - 0.5, v - 0.5);
-        let (fu, fv) = (u.floor(), v.floor());
-        let (wu, wv) = (u - fu, v - fv);
-        let (x0, y0) = (fu as i32 & mask, fv as i32 & mask);
-        let (x1, y1) = ((x0 + 1) & mask, (y0 + 1) & mask);
-        let row0 = (y0 << shift) as usize;
-        let row1 = (y1 << shift) as usize;
-        let t00 = tex[row0 + x0 as usize];
-        let t10 = tex[row0 + x1 as usize];
-        let t01 = tex[row1 + x0 as usize];
-        let t11 = tex[row1 + x1 as usize];
+        let (fu, fv) = (floor_i32(u), floor_i32(v));
+        let (wu, wv) = (u - fu as f32, v - fv as f32);
+        let (x0, y0) = ((fu & mask) as u32, (fv & mask) as u32);
+        let (x1, y1) = (((fu + 1) & mask) as u32, ((fv + 1) & mask) as u32);
+        let t00 = self.texel(level, x0, y0);
+        let t10 = self.texel(level, x1, y0);
+        let t01 = self.texel(level, x0, y1);
+        let t11 = self.texel(level, x1, y1);
         let mut out = [0.0; 3];
         for (c, o) in out.iter_mut().enumerate() {
             let c = c as u32;
@@ -89,18 +123,16 @@ impl MipTexture {
     #[inline(always)]
     pub fn bilinear_packed(&self, level: usize, u: f32, v: f32) -> u32 {
         let tex = &self.levels[level];
-        let side = self.side >> level;
-        let mask = side as i32 - 1;
-        let shift = side.trailing_zeros();
+        let mask = (self.side >> level) as i32 - 1;
         let fu = floor_i32(u * 256.0 - 128.0);
         let fv = floor_i32(v * 256.0 - 128.0);
         let (wu, wv) = ((fu & 255) as u32, (fv & 255) as u32);
         let (x0, y0) = ((fu >> 8) & mask, (fv >> 8) & mask);
         let (x1, y1) = ((x0 + 1) & mask, (y0 + 1) & mask);
-        let row0 = (y0 << shift) as usize;
-        let row1 = (y1 << shift) as usize;
-        let top = lerp_packed(tex[row0 + x0 as usize], tex[row0 + x1 as usize], wu);
-        let bottom = lerp_packed(tex[row1 + x0 as usize], tex[row1 + x1 as usize], wu);
+        let (sx0, sx1) = (self.spread[x0 as usize], self.spread[x1 as usize]);
+        let (sy0, sy1) = (self.spread[y0 as usize] << 1, self.spread[y1 as usize] << 1);
+        let top = lerp_packed(tex[(sx0 | sy0) as usize], tex[(sx1 | sy0) as usize], wu);
+        let bottom = lerp_packed(tex[(sx0 | sy1) as usize], tex[(sx1 | sy1) as usize], wu);
         lerp_packed(top, bottom, wv)
     }
 
@@ -432,6 +464,9 @@ mod tests {
         );
         assert_eq!(t.level_count(), 2);
         assert_eq!(t.levels[1][0], pack([50.0, 50.0, 50.0]));
+        assert_eq!(t.texel(0, 1, 0), pack([100.0, 100.0, 0.0]));
+        assert_eq!(t.texel(0, 0, 1), 0);
+        assert_eq!((spread_bits(0b101), spread_bits(0b11)), (0b10001, 0b101));
         // Periodic: the same value one period apart.
         let a = value_noise(0.3, 2.7, 8, 5);
         assert!((a - value_noise(8.3, 10.7, 8, 5)).abs() < 1e-6);

@@ -510,8 +510,8 @@ impl SceneRenderer {
                 let skin = self.skin_at(q.x + 0.6 * q.y, q.z + 0.6 * q.y);
                 let albedo = p.part.albedo();
                 let out = &mut self.scene[pi * 3..pi * 3 + 3];
-                for c in 0..3 {
-                    out[c] = (albedo[c] * skin * shade).clamp(0.0, 255.0) as u8;
+                for (o, a) in out.iter_mut().zip(albedo) {
+                    *o = (a * skin * shade).clamp(0.0, 255.0) as u8;
                 }
             }
         }

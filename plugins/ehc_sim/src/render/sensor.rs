@@ -30,22 +30,26 @@ pub struct Sensor {
     read_noise_e: f32,
     max_exposure_ratio: f32,
     max_gain: f32,
-    normals: Vec<f32>,
+    /// Standard normal samples × 256.
+    normals: Vec<i16>,
     rows: ChaCha8Rng,
     /// Add noise (on by default; off only for geometric tests that want the clean image).
     pub noise: bool,
 }
 
-/// The per-frame exposure: mean output and noise standard deviation per input code.
+/// The per-frame exposure: mean output and noise standard deviation per input code, in 1/64
+/// of an output code (integer arithmetic in the per-pixel loop).
 struct Exposure {
-    mean: [f32; 256],
-    sigma: [f32; 256],
+    mean: [i32; 256],
+    sigma: [i32; 256],
 }
 
 impl Sensor {
     /// The sensor of `c`; `table` fills the normal table, `rows` draws the per-row offsets.
     pub fn new(c: &CameraConfig, mut table: ChaCha8Rng, rows: ChaCha8Rng) -> Self {
-        let normals = (0..TABLE).map(|_| table.sample::<f32, _>(StandardNormal)).collect();
+        let normals = (0..TABLE)
+            .map(|_| (table.sample::<f32, _>(StandardNormal) * 256.0).round().clamp(-32767.0, 32767.0) as i16)
+            .collect();
         Self {
             full_well_e: c.full_well_e,
             read_noise_e: c.read_noise_e,
@@ -67,13 +71,16 @@ impl Sensor {
 
     fn table(&self, light: f32) -> Exposure {
         let (x, g) = self.exposure(light);
-        let mut e = Exposure { mean: [0.0; 256], sigma: [0.0; 256] };
-        for c in 0..256 {
+        let mut e = Exposure { mean: [0; 256], sigma: [0; 256] };
+        let k = g / self.full_well_e * 255.0 * 64.0;
+        for (c, (mean, sigma)) in e.mean.iter_mut().zip(e.sigma.iter_mut()).enumerate() {
             let electrons = c as f32 / 255.0 * light * x * self.full_well_e;
-            let k = g / self.full_well_e * 255.0;
-            e.mean[c] = electrons * k;
-            e.sigma[c] =
-                if self.noise { (electrons + self.read_noise_e * self.read_noise_e).sqrt() * k } else { 0.0 };
+            *mean = (electrons * k).round() as i32;
+            *sigma = if self.noise {
+                ((electrons + self.read_noise_e * self.read_noise_e).sqrt() * k).round() as i32
+            } else {
+                0
+            };
         }
         e
     }
@@ -91,14 +98,20 @@ impl Sensor {
             if offset + row_bytes <= TABLE {
                 let n = &n[offset..offset + row_bytes];
                 for ((d, &s), &z) in dst.iter_mut().zip(src).zip(n) {
-                    *d = (ex.mean[s as usize] + ex.sigma[s as usize] * z + 0.5).clamp(0.0, 255.0) as u8;
+                    *d = expose_one(&ex, s, z);
                 }
             } else {
                 for (k, (d, &s)) in dst.iter_mut().zip(src).enumerate() {
-                    let z = n[(offset + k) & mask];
-                    *d = (ex.mean[s as usize] + ex.sigma[s as usize] * z + 0.5).clamp(0.0, 255.0) as u8;
+                    *d = expose_one(&ex, s, n[(offset + k) & mask]);
                 }
             }
         }
     }
+}
+
+/// One output code: mean + σ·z, rounded and clipped to 8 bits.
+#[inline(always)]
+fn expose_one(ex: &Exposure, code: u8, z: i16) -> u8 {
+    let v = ex.mean[code as usize] + ((ex.sigma[code as usize] * i32::from(z)) >> 8);
+    ((v + 32) >> 6).clamp(0, 255) as u8
 }
