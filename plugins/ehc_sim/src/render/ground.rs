@@ -129,11 +129,20 @@ impl MipTexture {
         let (wu, wv) = ((fu & 255) as u32, (fv & 255) as u32);
         let (x0, y0) = ((fu >> 8) & mask, (fv >> 8) & mask);
         let (x1, y1) = ((x0 + 1) & mask, (y0 + 1) & mask);
-        let (sx0, sx1) = (self.spread[x0 as usize], self.spread[x1 as usize]);
-        let (sy0, sy1) = (self.spread[y0 as usize] << 1, self.spread[y1 as usize] << 1);
-        let top = lerp_packed(tex[(sx0 | sy0) as usize], tex[(sx1 | sy0) as usize], wu);
-        let bottom = lerp_packed(tex[(sx0 | sy1) as usize], tex[(sx1 | sy1) as usize], wu);
-        lerp_packed(top, bottom, wv)
+        debug_assert!(
+            self.spread.len() >= (mask + 1) as usize && tex.len() == ((mask + 1) * (mask + 1)) as usize
+        );
+        // SAFETY: x0, x1, y0, y1 are masked to 0..side_level ≤ spread.len(), and interleaving
+        // two coordinates below side_level gives an index below side_level² = tex.len().
+        unsafe {
+            let spread = |k: i32| *self.spread.get_unchecked(k as usize);
+            let (sx0, sx1) = (spread(x0), spread(x1));
+            let (sy0, sy1) = (spread(y0) << 1, spread(y1) << 1);
+            let at = |i: u32| *tex.get_unchecked(i as usize);
+            let top = lerp_packed(at(sx0 | sy0), at(sx1 | sy0), wu);
+            let bottom = lerp_packed(at(sx0 | sy1), at(sx1 | sy1), wu);
+            lerp_packed(top, bottom, wv)
+        }
     }
 
     /// Number of mip levels.
@@ -296,6 +305,17 @@ impl FarmMask {
             }
         }
         Self { origin_m: min, cell_m, inv_cell: 1.0 / cell_m, cols, rows, inside, area: area.clone() }
+    }
+
+    /// The raster's value at ground point `(x, y)`: 0 outside, 1 inside, 2 on the boundary.
+    #[inline(always)]
+    pub fn cell(&self, x: f32, y: f32) -> u8 {
+        let c = (x - self.origin_m.x) * self.inv_cell;
+        let r = (y - self.origin_m.y) * self.inv_cell;
+        if c < 0.0 || r < 0.0 || c >= self.cols as f32 || r >= self.rows as f32 {
+            return 0;
+        }
+        self.inside[(r as u32 * self.cols + c as u32) as usize]
     }
 
     /// Whether ground point `(x, y)` is inside.

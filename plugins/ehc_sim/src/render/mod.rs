@@ -337,6 +337,10 @@ impl SceneRenderer {
             let (savanna, crops) = (&g.savanna, &g.crops);
             let mut d = d0;
             let mut span = (0u32, 0i32);
+            let mut span_farm: Option<bool> = Some(false);
+            let in_farm = |near: bool, _i: usize, x: f32, y: f32, span_farm: Option<bool>| -> bool {
+                near && span_farm.unwrap_or_else(|| farm.contains(x, y))
+            };
             for (i, px) in out.chunks_exact_mut(3).enumerate() {
                 let t = -c.z / d.z;
                 let (x, y) = (c.x + t * d.x, c.y + t * d.y);
@@ -347,9 +351,19 @@ impl SceneRenderer {
                     let tn = -c.z / dn.z.min(-1e-6);
                     let b = g.macro_at(c.x + tn * dn.x, c.y + tn * dn.y);
                     span = ((a * 65536.0) as u32, ((b - a) * 8192.0) as i32);
+                    // The farm test, once per span when both ends are well inside or outside
+                    // (the boundary cannot cross a 8-pixel span and come back: cells are 0.5 m).
+                    if near_farm {
+                        let (xn, yn) = (c.x + tn * dn.x, c.y + tn * dn.y);
+                        span_farm = match (farm.cell(x, y), farm.cell(xn, yn)) {
+                            (0, 0) => Some(false),
+                            (1, 1) => Some(true),
+                            _ => None,
+                        };
+                    }
                 }
                 let gain = (span.0 as i32 + span.1 * (i % 8) as i32) as u32 >> 8;
-                let texel = if near_farm && farm.contains(x, y) {
+                let texel = if in_farm(near_farm, i, x, y, span_farm) {
                     crops.bilinear_packed(crop_level, x * tex_scale, y * tex_scale)
                 } else {
                     savanna.bilinear_packed(level, x * tex_scale, y * tex_scale)
