@@ -45,9 +45,12 @@ fn world() -> WorldConfig {
     }
 }
 
+/// Baked grounds by seed.
+type Grounds = std::sync::Mutex<Vec<(u64, Arc<GroundTexture>)>>;
+
 /// One baked ground per seed for the whole test binary.
 fn renderer(width: u32, height: u32, seed: u64) -> SceneRenderer {
-    static GROUNDS: OnceLock<std::sync::Mutex<Vec<(u64, Arc<GroundTexture>)>>> = OnceLock::new();
+    static GROUNDS: OnceLock<Grounds> = OnceLock::new();
     let c = config(width, height);
     let grounds = GROUNDS.get_or_init(Default::default);
     let mut g = grounds.lock().unwrap();
