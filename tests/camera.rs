@@ -8,7 +8,7 @@ use bevy::ecs::message::Messages;
 use ehc::app::sim_app;
 use ehc::run::Simulation;
 use ehc_core::messages::CameraFrame;
-use ehc_sim::CameraTruth;
+use ehc_sim::LatestCameraTruth;
 
 /// The camera scenario, small: 320x180 frames, a 256-texel ground tile.
 fn small_camera_scenario() -> String {
@@ -35,7 +35,7 @@ fn the_camera_publishes_one_frame_per_step_in_sense() {
     ids.sort_unstable();
     ids.dedup();
     assert_eq!(ids, vec![0, 1, 2, 3]);
-    let truth = sim.app.world().resource::<CameraTruth>();
+    let truth = sim.app.world().resource::<LatestCameraTruth>();
     assert_eq!(truth.frame_id, 3);
     // On the pad the camera is ~5 cm up: under the body, within the landing gear.
     let pose = truth.pose.expect("a frame was rendered");

@@ -9,7 +9,7 @@
 //! [`gps_receiver`]) that report over a lossy XBee link ([`radio_channel`], [`tags`]). With
 //! [`SimCameraPlugin`], a gimbal camera under the drone ([`camera`]) renders what it sees on the
 //! CPU ([`render`]: textured savanna and crop rows, 3-D elephants with moving legs, sun, shadows,
-//! sensor noise) and publishes it with its ground truth ([`CameraTruth`]). It is a *backend*: it
+//! sensor noise) and publishes it with its ground truth ([`LatestCameraTruth`] and the `CameraTruth` message). It is a *backend*: it
 //! feeds `Sense` and drains `Act`, exactly as the hardware backends do, so autonomy plugins never
 //! depend on it. The renderer is plain Rust ([`render::SceneRenderer`]): tests and tools render
 //! frames and ground truth from poses without an app.
@@ -25,8 +25,9 @@
 //!
 //! # Writes
 //! `VehicleState`, `NmeaSentence` (drone GPS), `RadioBytes` (collars, with [`SimTagsPlugin`]),
-//! `CameraFrame` (with [`SimCameraPlugin`], RGB8 at `frame_rate_hz`) in `Sense`; resources
-//! [`GroundTruth`] (every step, after physics) and [`CameraTruth`] (every camera frame: each
+//! `CameraFrame` and the `CameraTruth` message (with [`SimCameraPlugin`], RGB8 at
+//! `frame_rate_hz`; the truth feeds the simulated detector) in `Sense`; resources
+//! [`GroundTruth`] (every step, after physics) and [`LatestCameraTruth`] (every camera frame: each
 //! visible elephant's box and visible fraction); rapier bodies and forces.
 //!
 //! # Runs in
@@ -85,7 +86,7 @@ pub use config::SimConfig;
 pub use drone::SimDrone;
 pub use elephants::{Elephant, Families};
 pub use ground_truth::{DroneTruth, ElephantTruth, GroundTruth};
-pub use sim_camera::{CameraTruth, SimCameraPlugin};
+pub use sim_camera::{LatestCameraTruth, SimCameraPlugin};
 pub use tags::{SimTags, SimTagsPlugin};
 pub use world::SimConfigRes;
 

@@ -1,6 +1,6 @@
 //! The simulated camera as a backend: renders what the gimbal camera under the rapier drone sees
 //! and publishes it as `CameraFrame` in `Sense`, exactly as a real camera driver would, with the
-//! frame's ground truth in [`CameraTruth`].
+//! frame's ground truth in [`LatestCameraTruth`].
 use std::sync::Arc;
 
 use bevy::prelude::*;
@@ -22,7 +22,7 @@ pub struct SimCameraPlugin {
 
 /// The ground truth of the latest published frame.
 #[derive(Resource, Debug, Clone, Default)]
-pub struct CameraTruth {
+pub struct LatestCameraTruth {
     /// Frame id of the latest frame.
     pub frame_id: u64,
     /// Its stamp, seconds.
@@ -65,7 +65,7 @@ impl Plugin for SimCameraPlugin {
             next_frame_id: 0,
             last_stamp_s: None,
         })
-        .init_resource::<CameraTruth>()
+        .init_resource::<LatestCameraTruth>()
         .add_systems(FixedUpdate, publish_camera_frame.in_set(SimSystems::PublishSensors));
     }
 }
@@ -74,7 +74,7 @@ impl Plugin for SimCameraPlugin {
 #[allow(clippy::too_many_arguments)]
 fn publish_camera_frame(
     mut camera: ResMut<SimCamera>,
-    mut truth: ResMut<CameraTruth>,
+    mut truth: ResMut<LatestCameraTruth>,
     drones: Query<&Transform, With<SimDrone>>,
     elephants: Query<(&Elephant, &Transform, &Velocity)>,
     sim: Res<SimConfigRes>,
@@ -122,7 +122,7 @@ fn publish_camera_frame(
         height: frame.height,
         objects: frame.gt.iter().map(truth_object).collect(),
     });
-    *truth = CameraTruth { frame_id: camera.next_frame_id, stamp_s, pose: Some(pose), boxes: frame.gt };
+    *truth = LatestCameraTruth { frame_id: camera.next_frame_id, stamp_s, pose: Some(pose), boxes: frame.gt };
     out.write(CameraFrame {
         frame_id: camera.next_frame_id,
         stamp_s,
