@@ -18,7 +18,8 @@
 //!
 //! # Reads
 //! - [`Detections`](ehc_core::messages::Detections) messages (from the detector, `Perceive`),
-//!   on the frames the detector ran on (every frame, or every N-th).
+//!   on the frames the detector ran on (every frame, or every N-th); their `covered` regions
+//!   (a tiled detector's processed tile) decide which tracks were looked for and can be missed.
 //! - [`FlowMeasurements`](ehc_core::messages::FlowMeasurements) messages (from the optical-flow
 //!   tracker, `Perceive`), one per camera frame: the previous frame's tracks moved into this
 //!   frame, and the camera's motion. Optional: without them the plugin tracks detections alone.

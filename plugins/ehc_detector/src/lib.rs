@@ -18,8 +18,9 @@
 //!
 //! # Writes
 //! - `Detections`, one per detection run, stamped with the frame it was computed on (on the task
-//!   pool that is an earlier frame than the current one); an empty list means "looked, found
-//!   nothing".
+//!   pool that is an earlier frame than the current one) and naming the regions it `covered`
+//!   (the processed tile, or the whole frame), so the association only counts a track as missed
+//!   where the detector looked; an empty list means "looked there, found nothing".
 //! - `MissionEvent` `detector_error` when inference fails (once per distinct error; the loop goes
 //!   on without detections).
 //! - [`DetectorState`] resource: counters, the last error, the detector and its stats.
