@@ -1,6 +1,6 @@
 //! The simulated detector: SSD-like detections made from what the simulated camera really sees.
 //!
-//! It lives here, behind the same [`TileInference`](crate::detector::TileInference) trait as the
+//! It lives here, behind the same [`TileInference`] trait as the
 //! ONNX network, and not in `ehc_sim`, because what it models is *this detector*: the same tile
 //! layout, resize to 300×300 and scheduler decide which objects it can see and how large they are
 //! in network pixels, so only the per-tile inference differs between simulation and hardware. It
