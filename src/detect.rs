@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use ehc_detector::media::{self, AnnotatedVideo, RgbImage, VideoFrames};
 use ehc_detector::{
     DetectionMode, DetectorConfig, FrameDetector, FrameInput, LabelMap, OnnxRuntime, OnnxTileInference,
-    SessionOptions, SsdModel, resolve_library_path,
+    resolve_library_path,
 };
 
 use crate::config::project_root;
@@ -46,14 +46,7 @@ pub fn load_detector(
 ) -> Result<(FrameDetector<OnnxTileInference>, LabelMap, DetectorConfig)> {
     let config = resolved(config);
     let labels = LabelMap::read(&config.labels)?;
-    let runtime = OnnxRuntime::load(&config.onnxruntime_library)?;
-    let options = SessionOptions {
-        provider: config.execution_provider,
-        device_id: config.device_id,
-        intra_threads: config.intra_threads as usize,
-    };
-    let model = SsdModel::load(&runtime, &config.model, options)?;
-    let detector = FrameDetector::new(OnnxTileInference::new(model), &config, &labels, 0)?;
+    let detector = FrameDetector::new(OnnxTileInference::load(&config)?, &config, &labels, 0)?;
     Ok((detector, labels, config))
 }
 
@@ -99,14 +92,7 @@ pub fn detect_command(
     let name = |labels: &LabelMap, id: u16| labels.name(id).unwrap_or("?").to_owned();
     if let Some(path) = image {
         let img = media::read_image(path)?;
-        let frame = FrameInput {
-            frame_id: 0,
-            stamp_s: 0.0,
-            width: img.width,
-            height: img.height,
-            rgb: &img.rgb,
-            truth: &[],
-        };
+        let frame = img.frame(0, 0.0);
         let started = Instant::now();
         let detections = run_pass(&mut detector, pass, &frame, &[])?;
         let elapsed = started.elapsed();
@@ -146,16 +132,11 @@ pub fn detect_command(
         if max_frames.is_some_and(|m| n >= m) {
             break;
         }
-        let w =
-            writer.get_or_insert(AnnotatedVideo::create(&annotated_path, img.width, img.height, frames.fps)?);
-        let frame = FrameInput {
-            frame_id: n,
-            stamp_s: n as f64 / frames.fps.max(1.0),
-            width: img.width,
-            height: img.height,
-            rgb: &img.rgb,
-            truth: &[],
-        };
+        if writer.is_none() {
+            writer = Some(AnnotatedVideo::create(&annotated_path, img.width, img.height, frames.fps)?);
+        }
+        let w = writer.as_mut().expect("created above");
+        let frame = img.frame(n, n as f64 / frames.fps.max(1.0));
         if pass != DetectPass::Scheduled || n % every_n == 0 {
             let tracked: Vec<_> = last.iter().map(|d| d.bbox).collect();
             last = run_pass(&mut detector, pass, &frame, &tracked)?;
@@ -189,14 +170,7 @@ pub fn bench_detector(config: &DetectorConfig, image: Option<&Path>, tiles: u32)
         Some(p) => media::read_image(p)?,
         None => synthetic_frame(1280, 720),
     };
-    let frame = FrameInput {
-        frame_id: 0,
-        stamp_s: 0.0,
-        width: img.width,
-        height: img.height,
-        rgb: &img.rgb,
-        truth: &[],
-    };
+    let frame = img.frame(0, 0.0);
     // Warm-up: the first runs allocate and let ONNX Runtime pick its kernels.
     for _ in 0..3 {
         detector.detect(&frame, [].iter())?;

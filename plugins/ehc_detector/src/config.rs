@@ -118,6 +118,18 @@ impl Default for DetectorConfig {
     }
 }
 
+impl DetectorConfig {
+    /// The ids of [`classes`](Self::classes) in `labels`, or the first name that is not a label.
+    pub fn class_ids(
+        &self,
+        labels: &crate::labels::LabelMap,
+    ) -> Result<Vec<u16>, crate::error::DetectorError> {
+        labels
+            .ids(self.classes.iter().map(String::as_str))
+            .map_err(|name| crate::error::DetectorError::UnknownClass { name, labels: self.labels.clone() })
+    }
+}
+
 impl Validate for DetectorConfig {
     fn validate(&self, v: &mut Validator) {
         v.range("device_id", self.device_id.into(), 0.0, 64.0);

@@ -14,8 +14,9 @@ use crate::config::{DetectionMode, DetectorConfig};
 use crate::error::DetectorError;
 use crate::labels::LabelMap;
 use crate::merge::{MergeParams, TileDetection, merge_detections};
-use crate::model::{INPUT_SIDE, RawDetection, SsdModel};
+use crate::model::{INPUT_SIDE, RawDetection, SessionOptions, SsdModel};
 use crate::resize::TileResizer;
+use crate::runtime::{OnnxRuntime, resolve_library_path};
 use crate::scheduler::{TileScheduler, attention_from_boxes};
 use crate::tiles::{CutEdges, TileGrid, TileRect};
 
@@ -69,6 +70,14 @@ pub struct OnnxTileInference {
 }
 
 impl OnnxTileInference {
+    /// Loads ONNX Runtime (see [`resolve_library_path`]) and the model `config` names, with its
+    /// execution provider and threads.
+    pub fn load(config: &DetectorConfig) -> Result<Self, DetectorError> {
+        let runtime = OnnxRuntime::load(&resolve_library_path(&config.onnxruntime_library))?;
+        let model = SsdModel::load(&runtime, &config.model, SessionOptions::from_config(config))?;
+        Ok(Self::new(model))
+    }
+
     /// Wraps a loaded model.
     pub fn new(model: SsdModel) -> Self {
         Self {
@@ -183,10 +192,7 @@ impl<I: TileInference> FrameDetector<I> {
         labels: &LabelMap,
         seed: u64,
     ) -> Result<Self, DetectorError> {
-        let class_ids = labels
-            .ids(config.classes.iter().map(String::as_str))
-            .map_err(|name| DetectorError::UnknownClass { name, labels: config.labels.clone() })?;
-        Ok(Self::with_class_ids(inference, config, class_ids, seed))
+        Ok(Self::with_class_ids(inference, config, config.class_ids(labels)?, seed))
     }
 
     /// As [`Self::new`] with the class ids given directly.

@@ -65,6 +65,20 @@ fn rgb_to_bgr(image: &RgbImage) -> opencv::Result<Mat> {
     Ok(bgr)
 }
 
+impl RgbImage {
+    /// The image as frame `frame_id`, exposed at `stamp_s`, for the detector.
+    pub fn frame(&self, frame_id: u64, stamp_s: f64) -> crate::detector::FrameInput<'_> {
+        crate::detector::FrameInput {
+            frame_id,
+            stamp_s,
+            width: self.width,
+            height: self.height,
+            rgb: &self.rgb,
+            truth: &[],
+        }
+    }
+}
+
 /// Reads an image file (any format OpenCV decodes) as RGB8.
 pub fn read_image(path: &Path) -> Result<RgbImage, MediaError> {
     if !path.exists() {

@@ -52,6 +52,17 @@ pub struct SessionOptions {
     pub intra_threads: usize,
 }
 
+impl SessionOptions {
+    /// The options `[detector]` names.
+    pub fn from_config(config: &crate::config::DetectorConfig) -> Self {
+        Self {
+            provider: config.execution_provider,
+            device_id: config.device_id,
+            intra_threads: config.intra_threads as usize,
+        }
+    }
+}
+
 impl Default for SessionOptions {
     fn default() -> Self {
         Self { provider: ExecutionProvider::Cpu, device_id: 0, intra_threads: 1 }

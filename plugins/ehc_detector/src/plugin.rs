@@ -11,8 +11,6 @@ use crate::config::DetectorConfig;
 use crate::detector::{DetectionRun, FrameDetector, FrameInput, OnnxTileInference, TileInference};
 use crate::error::DetectorError;
 use crate::labels::LabelMap;
-use crate::model::{SessionOptions, SsdModel};
-use crate::runtime::{OnnxRuntime, resolve_library_path};
 use crate::simulated::SimulatedSsd;
 
 /// The detector's system set, in [`EhcPhase::Perceive`].
@@ -88,21 +86,14 @@ impl DetectorPlugin {
     /// name what is missing or wrong). Inference runs on Bevy's async task pool when
     /// `config.run_on_task_pool` is set and the pool exists, else synchronously.
     pub fn onnx(config: DetectorConfig) -> Result<Self, DetectorError> {
-        let labels = LabelMap::read(&config.labels)?;
-        let class_ids = resolve_classes(&config, &labels)?;
-        let runtime = OnnxRuntime::load(&resolve_library_path(&config.onnxruntime_library))?;
-        let options = SessionOptions {
-            provider: config.execution_provider,
-            device_id: config.device_id,
-            intra_threads: config.intra_threads as usize,
-        };
-        let model = SsdModel::load(&runtime, &config.model, options)?;
+        let class_ids = config.class_ids(&LabelMap::read(&config.labels)?)?;
+        let inference = OnnxTileInference::load(&config)?;
         let on_task_pool = config.run_on_task_pool;
         Ok(Self {
             config,
             class_ids,
             input: DetectorInput::Pixels,
-            inference: Mutex::new(Some(Box::new(OnnxTileInference::new(model)))),
+            inference: Mutex::new(Some(Box::new(inference))),
             on_task_pool,
         })
     }
@@ -110,8 +101,7 @@ impl DetectorPlugin {
     /// The simulated network ([`SimulatedSsd`]) on `CameraTruth`; always synchronous, so a
     /// simulated run is deterministic for its seed (stream `detector.simulated`).
     pub fn simulated(config: DetectorConfig) -> Result<Self, DetectorError> {
-        let labels = LabelMap::read(&config.labels)?;
-        let class_ids = resolve_classes(&config, &labels)?;
+        let class_ids = config.class_ids(&LabelMap::read(&config.labels)?)?;
         Ok(Self {
             config,
             class_ids,
@@ -128,22 +118,6 @@ impl DetectorPlugin {
             crate::config::DetectorBackend::Simulated => Self::simulated(config),
         }
     }
-
-    /// Any [`TileInference`] on `input`, synchronous (for tests and other models).
-    pub fn with_inference(
-        config: DetectorConfig,
-        class_ids: Vec<u16>,
-        input: DetectorInput,
-        inference: DynTileInference,
-    ) -> Self {
-        Self { config, class_ids, input, inference: Mutex::new(Some(inference)), on_task_pool: false }
-    }
-}
-
-fn resolve_classes(config: &DetectorConfig, labels: &LabelMap) -> Result<Vec<u16>, DetectorError> {
-    labels
-        .ids(config.classes.iter().map(String::as_str))
-        .map_err(|name| DetectorError::UnknownClass { name, labels: config.labels.clone() })
 }
 
 impl Plugin for DetectorPlugin {
@@ -227,10 +201,18 @@ fn detect(
         state.detector = Some(detector);
         publish(state, result, stamp_s, &mut detections, &mut events);
     }
-    let empty: Arc<[u8]> = Arc::from(Vec::new());
+    // Only every N-th frame is copied out of its message and run.
+    let every_n = state.every_n;
+    let mut seen = state.frames_seen;
+    let mut is_due = || {
+        let due = seen % every_n == 0;
+        seen += 1;
+        due
+    };
     let due: Vec<OwnedFrame> = match state.input {
         DetectorInput::Pixels => frames
             .read()
+            .filter(|_| is_due())
             .map(|f| OwnedFrame {
                 frame_id: f.frame_id,
                 stamp_s: f.stamp_s,
@@ -242,22 +224,19 @@ fn detect(
             .collect(),
         DetectorInput::Truth => truths
             .read()
+            .filter(|_| is_due())
             .map(|t| OwnedFrame {
                 frame_id: t.frame_id,
                 stamp_s: t.stamp_s,
                 width: t.width,
                 height: t.height,
-                rgb: empty.clone(),
+                rgb: Arc::from([]),
                 truth: t.objects.clone(),
             })
             .collect(),
     };
+    state.frames_seen = seen;
     for frame in due {
-        let run_now = state.frames_seen % state.every_n == 0;
-        state.frames_seen += 1;
-        if !run_now {
-            continue;
-        }
         let Some(mut detector) = state.detector.take() else {
             state.frames_skipped_busy += 1;
             continue;

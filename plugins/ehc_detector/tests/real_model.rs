@@ -39,14 +39,7 @@ use ehc_core::messages::Detection;
 fn vtest_frame_100_yields_the_pedestrians_and_tiling_finds_at_least_as_many() {
     let image = common::vtest_frame(100);
     assert_eq!((image.width, image.height), (768, 576));
-    let frame = FrameInput {
-        frame_id: 100,
-        stamp_s: 0.0,
-        width: image.width,
-        height: image.height,
-        rgb: &image.rgb,
-        truth: &[],
-    };
+    let frame = image.frame(100, 0.0);
 
     let mut full = detector(DetectionMode::FullFrame);
     let run = full.detect(&frame, [].iter()).unwrap();
