@@ -31,7 +31,7 @@ pub struct DetectorUnavailable(pub String);
 
 impl EhcAutonomyPlugins<'_> {
     /// Add the autonomy plugins to `app`. A detector that cannot be made is logged and left out
-    /// ([`DetectorUnavailable`] says why); call [`detector_plugin`] first to refuse such a run.
+    /// ([`DetectorUnavailable`] says why; `run_scenario` refuses such a run).
     pub fn add_to(&self, app: &mut App) {
         let cfg = self.0;
         match detector_plugin(cfg) {

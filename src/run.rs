@@ -178,9 +178,11 @@ fn prepare_out_dir(dir: &Path) -> Result<File> {
 pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutput> {
     // Fail on an unwritable directory before simulating anything.
     let trajectory_file = options.out_dir.as_deref().map(prepare_out_dir).transpose()?;
-    // And on a detector that cannot be made (missing model, labels or runtime library).
-    crate::app::detector_plugin(config)?;
     let mut sim = Simulation::new(config);
+    // And on a detector that could not be made (missing model, labels or runtime library).
+    if let Some(missing) = sim.app.world().get_resource::<crate::app::DetectorUnavailable>() {
+        anyhow::bail!("{}", missing.0);
+    }
     let every_steps = (config.core.step_hz / config.output.trajectory_rate_hz).round().max(1.0) as u64;
     if let Some(dir) = &options.out_dir {
         let path = dir.join("alerts.jsonl");
