@@ -197,33 +197,22 @@ impl FlowTracker {
             )?;
             let win = Size::new(cfg.lk_window_px as i32, cfg.lk_window_px as i32);
             let level = cfg.lk_max_level as i32;
-            self.prev_pyramid.fill_derivatives(s.points.as_slice(), win.width)?;
-            video::calc_optical_flow_pyr_lk(
-                self.prev_pyramid.levels(),
-                self.pyramid.levels(),
+            let lk = LucasKanade { win, level, criteria };
+            lk.track(
+                &mut self.prev_pyramid,
+                &self.pyramid,
                 &s.points,
                 &mut s.forward,
                 &mut s.status,
                 &mut s.error,
-                win,
-                level,
-                criteria,
-                0,
-                LK_MIN_EIGEN_THRESHOLD,
             )?;
-            self.pyramid.fill_derivatives(s.forward.as_slice(), win.width)?;
-            video::calc_optical_flow_pyr_lk(
-                self.pyramid.levels(),
-                self.prev_pyramid.levels(),
+            lk.track(
+                &mut self.pyramid,
+                &self.prev_pyramid,
                 &s.forward,
                 &mut s.backward,
                 &mut s.back_status,
                 &mut s.error,
-                win,
-                level,
-                criteria,
-                0,
-                LK_MIN_EIGEN_THRESHOLD,
             )?;
         }
 
@@ -286,4 +275,39 @@ fn select_tracked(
         }
     }
     Ok(())
+}
+
+/// One pyramidal Lucas-Kanade pass with the tracker's settings.
+struct LucasKanade {
+    win: Size,
+    level: i32,
+    criteria: TermCriteria,
+}
+
+impl LucasKanade {
+    /// Tracks `points` from `from` into `to`, first filling `from`'s derivatives where LK reads them.
+    fn track(
+        &self,
+        from: &mut FlowPyramid,
+        to: &FlowPyramid,
+        points: &Vector<Point2f>,
+        moved: &mut Vector<Point2f>,
+        status: &mut Vector<u8>,
+        error: &mut Vector<f32>,
+    ) -> opencv::Result<()> {
+        from.fill_derivatives(points.as_slice(), self.win.width)?;
+        video::calc_optical_flow_pyr_lk(
+            from.levels(),
+            to.levels(),
+            points,
+            moved,
+            status,
+            error,
+            self.win,
+            self.level,
+            self.criteria,
+            0,
+            LK_MIN_EIGEN_THRESHOLD,
+        )
+    }
 }
