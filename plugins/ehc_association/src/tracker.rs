@@ -300,9 +300,7 @@ impl Tracker {
             let max_missed = self.config.max_missed_looks;
             for t in &mut self.tracks {
                 let c = t.filter.pixel_box().center();
-                let looked = covered
-                    .iter()
-                    .any(|r| c.x >= r.x_min && c.x < r.x_max && c.y >= r.y_min && c.y < r.y_max);
+                let looked = covered.iter().any(|r| r.contains(c));
                 if t.frames_since_detection == 0 {
                     t.missed_looks = 0;
                 } else if looked {

@@ -37,6 +37,10 @@ impl PixelBox {
     pub fn center(&self) -> Vec2 {
         Vec2::new(0.5 * (self.x_min + self.x_max), 0.5 * (self.y_min + self.y_max))
     }
+    /// Whether the point lies inside (left and top edges included, right and bottom excluded).
+    pub fn contains(&self, p: Vec2) -> bool {
+        p.x >= self.x_min && p.x < self.x_max && p.y >= self.y_min && p.y < self.y_max
+    }
     /// Intersection over union with `other` (0 when either box is empty).
     pub fn iou(&self, other: &PixelBox) -> f32 {
         let w = (self.x_max.min(other.x_max) - self.x_min.max(other.x_min)).max(0.0);
