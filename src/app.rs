@@ -7,10 +7,12 @@ use ehc_core::EhcCorePlugin;
 use ehc_detector::{DetectorError, DetectorPlugin};
 use ehc_flight::FlightEnvelopePlugin;
 use ehc_gps::GpsPlugin;
-use ehc_mission::{GroundBasePlugin, ScriptedMissionPlugin};
+use ehc_mission::{GroundBasePlugin, HerdMissionPlugin, MissionMode, ScriptedMissionPlugin};
+use ehc_pid::VisualServoPlugin;
 use ehc_sim::{SimCameraPlugin, SimPlugin, SimTagsPlugin};
 use ehc_tag_radio::{TagKey, TagRadioPlugin};
-use ehc_tracker::FlowTrackerPlugin;
+use ehc_sim::camera::CameraOutput;
+use ehc_tracker::{FlowTrackerPlugin, SimulatedFlowPlugin};
 
 use crate::config::EhcConfig;
 use crate::record::RunRecorderPlugin;
@@ -29,6 +31,15 @@ pub fn detector_plugin(cfg: &EhcConfig) -> Result<DetectorPlugin, DetectorError>
 #[derive(Resource, Debug, Clone)]
 pub struct DetectorUnavailable(pub String);
 
+/// The optical flow: the OpenCV tracker on pixels, or its simulated counterpart when the
+/// simulated camera publishes truth alone.
+fn add_flow(app: &mut App, cfg: &EhcConfig) {
+    match cfg.sim.camera.output {
+        CameraOutput::Truth => app.add_plugins(SimulatedFlowPlugin(cfg.tracker.simulated.clone())),
+        CameraOutput::Pixels => app.add_plugins(FlowTrackerPlugin { config: cfg.tracker.clone() }),
+    };
+}
+
 impl EhcAutonomyPlugins<'_> {
     /// Add the autonomy plugins to `app`. A detector that cannot be made is logged and left out
     /// ([`DetectorUnavailable`] says why; `run_scenario` refuses such a run).
@@ -43,13 +54,20 @@ impl EhcAutonomyPlugins<'_> {
                 app.insert_resource(DetectorUnavailable(e.to_string()));
             }
         }
+        add_flow(app, cfg);
         app.add_plugins(TagRadioPlugin::new(cfg.tag_radio.clone()))
             .add_plugins(GpsPlugin::new(cfg.gps.clone()))
-            .add_plugins(FlowTrackerPlugin { config: cfg.tracker.clone() })
             .add_plugins(AssociationPlugin::new(cfg.association.clone()))
             .add_plugins(GroundBasePlugin(cfg.ground_base.clone()))
             .add_plugins(FlightEnvelopePlugin(cfg.flight.clone()))
-            .add_plugins(ScriptedMissionPlugin(cfg.mission.clone()));
+            .add_plugins(VisualServoPlugin(cfg.servo.clone()));
+        match cfg.mission.mode {
+            MissionMode::Herd => app.add_plugins(HerdMissionPlugin {
+                mission: cfg.mission.clone(),
+                herds: cfg.ground_base.herds.clone(),
+            }),
+            MissionMode::Waypoints => app.add_plugins(ScriptedMissionPlugin(cfg.mission.clone())),
+        };
     }
 }
 
@@ -103,9 +121,10 @@ fn add_sim_backend(app: &mut App, cfg: &EhcConfig) {
             api_mode: cfg.tag_radio.api_mode,
             keys,
             start_unix_s: cfg.sim.start_unix_s,
+            radio_lost_at_s: cfg.sim.faults.radio_lost_at_s,
         })
         .add_plugins(RunRecorderPlugin);
-    // The camera renders a frame per step: only when asked for (`[sim.camera] enabled`).
+    // The camera: only when asked for (`[sim.camera] enabled`; rendering costs ms per frame).
     if cfg.sim.camera.enabled {
         app.add_plugins(SimCameraPlugin { camera: cfg.sim.camera.clone() });
     }

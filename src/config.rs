@@ -9,6 +9,7 @@ use ehc_detector::DetectorConfig;
 use ehc_flight::FlightEnvelope;
 use ehc_gps::GpsConfig;
 use ehc_mission::{GroundBaseConfig, MissionConfig};
+use ehc_pid::ServoConfig;
 use ehc_sim::SimConfig;
 use ehc_tag_radio::TagRadioConfig;
 use ehc_tracker::FlowConfig;
@@ -64,6 +65,8 @@ pub struct EhcConfig {
     pub flight: FlightEnvelope,
     /// `[mission]`.
     pub mission: MissionConfig,
+    /// `[servo]`.
+    pub servo: ServoConfig,
     /// `[sim]`.
     pub sim: SimConfig,
     /// `[output]`.
@@ -99,6 +102,7 @@ impl Validate for EhcConfig {
         v.section("association", &self.association);
         v.section("flight", &self.flight);
         v.section("mission", &self.mission);
+        v.section("servo", &self.servo);
         v.section("sim", &self.sim);
         v.section("output", &self.output);
         // The camera exposes on control steps: its period must be a whole number of them.

@@ -8,7 +8,7 @@ use bevy::prelude::*;
 use ehc_core::messages::IntrusionKind;
 use ehc_gps::GpsStats;
 use ehc_mission::ground_base::{write_geojson, write_movebank_csv};
-use ehc_mission::{GroundBase, ScriptedMission};
+use ehc_mission::{GroundBase, MissionState, ScriptedMission, Sortie};
 use ehc_sim::{Families, GroundTruth, SimTags};
 use ehc_tag_radio::RadioLinkStats;
 
@@ -69,12 +69,17 @@ impl Simulation {
         &self.config
     }
 
-    /// Whether the scripted mission is done and the drone disarmed on the ground.
+    /// Whether the mission is over (scripted: complete; herding: a sortie flown back to Idle, or
+    /// the flight controller's link lost) and the drone disarmed on the ground.
     pub fn mission_done(&self) -> bool {
         let world = self.app.world();
-        let complete = world.get_resource::<ScriptedMission>().is_some_and(|m| m.complete);
+        let scripted = world.get_resource::<ScriptedMission>().is_some_and(|m| m.complete);
+        let herding = match (world.get_resource::<Sortie>(), world.get_resource::<State<MissionState>>()) {
+            (Some(sortie), Some(state)) => sortie.over(*state.get()),
+            _ => false,
+        };
         let truth = self.truth();
-        complete && truth.drone.landed && !truth.drone.armed
+        (scripted || herding) && truth.drone.landed && !truth.drone.armed
     }
 
     /// The report of the run so far.

@@ -14,7 +14,8 @@ use ehc_sim::LatestCameraTruth;
 fn small_camera_scenario() -> String {
     let base = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenarios/camera.toml"))
         .unwrap();
-    format!("{base}\n[sim.camera]\nenabled = true\nwidth_px = 320\nheight_px = 180\nground_tile_px = 256\n")
+    assert!(base.contains("[sim.camera]\n"), "the camera scenario configures its camera");
+    base.replace("[sim.camera]\n", "[sim.camera]\nenabled = true\nwidth_px = 320\nheight_px = 180\nground_tile_px = 256\n")
 }
 
 #[test]

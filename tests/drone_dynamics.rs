@@ -118,6 +118,8 @@ fn flies_a_one_kilometre_leg_and_arrives_within_two_metres() {
 name = 'leg'
 description = '1 km leg'
 duration_s = 600.0
+[mission]
+mode = 'waypoints'
 [[mission.waypoints]]
 position_m = [0.0, 0.0, 20.0]
 hold_s = 1.0
@@ -163,6 +165,7 @@ name = 'roundtrip'
 description = '3.2 km out and back at 5 m/s'
 duration_s = 2000.0
 [mission]
+mode = 'waypoints'
 cruise_speed_m_s = 5.0
 [[mission.waypoints]]
 position_m = [0.0, 0.0, 30.0]

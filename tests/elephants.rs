@@ -69,6 +69,8 @@ center_m = [2000.0, 0.0]
 heading_deg = 0.0
 drive = 'graze'
 spread_m = 8.0
+[mission]
+mode = 'waypoints'
 [[mission.waypoints]]
 position_m = [1970.0, 0.0, 10.0]
 hold_s = 400.0
@@ -121,6 +123,8 @@ center_m = [2000.0, 0.0]
 heading_deg = 0.0
 drive = 'graze'
 spread_m = 5.0
+[mission]
+mode = 'waypoints'
 [[mission.waypoints]]
 position_m = [2015.0, 0.0, 0.0]
 hold_s = 100.0

@@ -33,6 +33,7 @@
 //! assert_eq!(app.world().resource::<SeededRng>().seed(), 7);
 //! ```
 
+pub mod camera;
 pub mod config;
 pub mod messages;
 pub mod rng;
@@ -40,6 +41,7 @@ pub mod schedule;
 pub mod time;
 pub mod world;
 
+pub use camera::CameraGeometry;
 pub use config::{ConfigError, ConfigIssue, Validate, Validator};
 pub use rng::SeededRng;
 pub use schedule::EhcPhase;
@@ -47,6 +49,7 @@ pub use time::{ClockMode, ControlStep, CoreConfig, EhcCorePlugin};
 
 /// What a plugin or user of ehc usually needs.
 pub mod prelude {
+    pub use crate::camera::CameraGeometry;
     pub use crate::messages::*;
     pub use crate::rng::SeededRng;
     pub use crate::schedule::EhcPhase;

@@ -34,6 +34,7 @@ fn run(seed: u64, frames: u64, tracked: Option<PixelBox>) -> (Vec<Detections>, V
             width: 1280,
             height: 720,
             objects,
+            camera: None,
         });
         if let Some(b) = tracked {
             let track = Track {

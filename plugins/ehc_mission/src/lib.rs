@@ -37,8 +37,15 @@
 //!     .add_plugins(ScriptedMissionPlugin(config));
 //! app.update();
 //! ```
+pub mod failsafe;
 pub mod ground_base;
+pub mod guidance;
+pub mod herd_config;
+pub mod herd_mission;
+pub mod herding;
 pub mod waypoints;
 
 pub use ground_base::{GroundBase, GroundBaseConfig, GroundBasePlugin, GroundBaseSystems};
+pub use herd_config::{FailsafeConfig, HerdConfig, MissionMode, NoFlyZone};
+pub use herd_mission::{HerdMissionPlugin, MissionState, Sortie};
 pub use waypoints::{MissionConfig, MissionSystems, ScriptedMission, ScriptedMissionPlugin, Waypoint};

@@ -1,15 +1,14 @@
 //! Scripted waypoint mission: fly to each waypoint, hold there, optionally with the bee sound,
 //! optionally land.
 //!
-//! Guidance: the horizontal speed toward the waypoint is the smallest of the cruise speed, a
-//! proportional term `k_p·d` and the braking profile `√(2·a_brake·d)`, so the drone arrives
-//! without overshoot; altitude is a proportional loop; the nose turns toward the direction of
-//! travel on long legs. A waypoint is reached when the drone is within the acceptance radius
+//! Guidance is [`crate::guidance::fly_to`]. A waypoint is reached when the drone is within the acceptance radius
 //! (horizontal and vertical) and nearly stopped.
 use bevy::prelude::*;
 use ehc_core::config::{Validate, Validator};
 use ehc_core::prelude::*;
 use serde::Deserialize;
+
+use crate::guidance::{Facing, fly_to};
 
 /// One waypoint.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -52,9 +51,18 @@ pub struct MissionConfig {
     pub heading_gain: f32,
     /// Turn toward the travel direction on legs longer than this, metres.
     pub face_travel_beyond_m: f32,
-    /// The waypoints, flown in order.
+    /// The waypoints, flown in order (`mode = "waypoints"`).
     #[serde(default)]
     pub waypoints: Vec<Waypoint>,
+    /// Which mission flies.
+    #[serde(default)]
+    pub mode: crate::herd_config::MissionMode,
+    /// `[mission.herd]`.
+    #[serde(default)]
+    pub herd: crate::herd_config::HerdConfig,
+    /// `[mission.failsafe]`.
+    #[serde(default)]
+    pub failsafe: crate::herd_config::FailsafeConfig,
 }
 
 impl Default for MissionConfig {
@@ -71,6 +79,9 @@ impl Default for MissionConfig {
             heading_gain: 1.5,
             face_travel_beyond_m: 10.0,
             waypoints: Vec::new(),
+            mode: Default::default(),
+            herd: Default::default(),
+            failsafe: Default::default(),
         }
     }
 }
@@ -87,6 +98,8 @@ impl Validate for MissionConfig {
         v.range("landing_speed_m_s", self.landing_speed_m_s.into(), 0.1, 5.0);
         v.range("heading_gain", self.heading_gain.into(), 0.0, 10.0);
         v.range("face_travel_beyond_m", self.face_travel_beyond_m.into(), 0.0, 10_000.0);
+        v.section("herd", &self.herd);
+        v.section("failsafe", &self.failsafe);
         for (i, w) in self.waypoints.iter().enumerate() {
             v.range(&format!("waypoints[{i}].hold_s"), w.hold_s.into(), 0.0, 86_400.0);
             v.range(&format!("waypoints[{i}].position_m[2]"), w.position_m[2].into(), 0.0, 500.0);
@@ -130,15 +143,6 @@ impl Plugin for ScriptedMissionPlugin {
             .add_systems(FixedUpdate, advance_waypoints.in_set(MissionSystems::Advance))
             .add_systems(FixedUpdate, command_waypoint.in_set(MissionSystems::Command));
     }
-}
-
-/// Compass heading (clockwise from north) of the ENU direction `d`.
-fn compass_of(d: Vec2) -> f32 {
-    d.x.atan2(d.y)
-}
-
-fn wrap(a: f32) -> f32 {
-    (a + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI
 }
 
 fn advance_waypoints(
@@ -212,47 +216,12 @@ fn command_waypoint(
         return;
     };
     sound_out.write(SoundCommand { on: wp.bee_sound });
-    let target = Vec3::from_array(wp.position_m);
-    let d = target - state.position_m;
-    let horizontal = Vec2::new(d.x, d.y);
-    let dist = horizontal.length();
-    let speed = c.cruise_speed_m_s.min(c.position_gain * dist).min((2.0 * c.braking_m_s2 * dist).sqrt());
-    let v_enu = horizontal.normalize_or_zero() * speed;
-    let up = if wp.land {
-        -c.landing_speed_m_s
-    } else {
-        (c.altitude_gain * d.z).clamp(-c.vertical_speed_m_s, c.vertical_speed_m_s)
-    };
-    // ENU velocity to body forward/right at the current compass heading.
-    let h = state.heading_rad;
-    let forward = Vec2::new(h.sin(), h.cos());
-    let right = Vec2::new(h.cos(), -h.sin());
-    let yaw_rate = if dist > c.face_travel_beyond_m && !wp.land {
-        c.heading_gain * wrap(compass_of(horizontal) - h)
-    } else {
-        0.0
-    };
-    velocity_out.write(VelocityCommand {
-        forward_m_s: v_enu.dot(forward),
-        right_m_s: v_enu.dot(right),
-        up_m_s: up,
-        yaw_rate_rad_s: yaw_rate,
-    });
+    velocity_out.write(fly_to(c, state, Vec3::from_array(wp.position_m), wp.land, Facing::Travel));
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn heading_helpers() {
-        assert!((compass_of(Vec2::new(1.0, 0.0)) - std::f32::consts::FRAC_PI_2).abs() < 1e-6);
-        assert!(compass_of(Vec2::new(0.0, 1.0)).abs() < 1e-6);
-        assert!(
-            (wrap(3.0 * std::f32::consts::PI) - std::f32::consts::PI).abs() < 1e-5
-                || (wrap(3.0 * std::f32::consts::PI) + std::f32::consts::PI).abs() < 1e-5
-        );
-    }
 
     /// A point-mass "vehicle" that flies the commands exactly: the guidance alone must converge.
     #[test]

@@ -1,19 +1,26 @@
-//! # ehc_pid — visual-servo PID loops
+//! # ehc_pid — the visual servo's PID loops
 //!
-//! The paper's control: PID loops turn the tracked target's box into velocity commands. This
-//! crate holds the loop itself ([`pid::Pid`]: derivative on the filtered measurement, clamping
-//! anti-windup, output and rate limits, reset, coasting when the target is lost). The visual
-//! servo that maps the box's offset and size onto yaw, lateral and forward velocity, its plugin
-//! and its tuning on the simulator come with the mission issue (they need the simulated camera).
+//! The paper's control: PID loops turn the tracked target's box into velocity commands.
+//! [`pid::Pid`] is one loop (derivative on the filtered measurement, clamping anti-windup, output
+//! and rate limits, reset, coasting when the target is lost); [`servo`] maps the box's offset and
+//! size onto yaw rate, lateral and forward velocity through the camera's geometry, and
+//! [`servo::VisualServoPlugin`] runs it on the tracker's output.
 //!
-//! # Reads / Writes
-//! Nothing yet: plain Rust types.
+//! # Reads
+//! `Tracks`, `VehicleState`, the `CameraGeometry` resource (inserted by the camera's backend),
+//! [`servo::ServoTarget`] (set by the mission: which tracks, what stand-off).
+//!
+//! # Writes
+//! [`servo::ServoCommand`] (errors and the three loop outputs), every control step while a goal
+//! is set.
 //!
 //! # Runs in
-//! `EhcPhase::Control` (with the visual servo).
+//! [`servo::ServoSystems::Compute`], in `EhcPhase::Control`: whoever turns the servo's output
+//! into a `VelocityCommand` orders itself `.after(ServoSystems::Compute)`.
 //!
 //! # Configuration
-//! [`pid::PidGains`] per loop (`[pid.yaw]`, `[pid.lateral]`, `[pid.forward]` with the servo).
+//! `[servo]` ([`servo::ServoConfig`]): `[servo.yaw]`, `[servo.lateral]`, `[servo.forward]`
+//! ([`pid::PidGains`] each), the target's height and apparent area, the weight of the area.
 //!
 //! # Example
 //! ```
@@ -24,3 +31,6 @@
 //! assert!(rate < 0.0);
 //! ```
 pub mod pid;
+pub mod servo;
+
+pub use servo::{ServoCommand, ServoConfig, ServoGoal, ServoSystems, ServoTarget, VisualServo, VisualServoPlugin};

@@ -9,6 +9,7 @@
 //! * **output limits** and a **rate limit** on how fast the output may change;
 //! * **reset** on mode change, and **coasting** when the measurement is missing: the output decays
 //!   toward zero with the filter time constant instead of jumping, and the integrator freezes.
+use ehc_core::config::{Validate, Validator};
 use serde::Deserialize;
 
 /// Gains and limits of one loop.
@@ -29,6 +30,18 @@ pub struct PidGains {
     pub output_limit: f32,
     /// Largest output change per second (output units per second).
     pub rate_limit_per_s: f32,
+}
+
+impl Validate for PidGains {
+    fn validate(&self, v: &mut Validator) {
+        v.range("kp", self.kp.into(), 0.0, 100.0);
+        v.range("ki", self.ki.into(), 0.0, 100.0);
+        v.range("kd", self.kd.into(), 0.0, 100.0);
+        v.range("derivative_filter_s", self.derivative_filter_s.into(), 0.001, 10.0);
+        v.range("integral_limit", self.integral_limit.into(), 0.0, 1000.0);
+        v.range("output_limit", self.output_limit.into(), 0.0, 1000.0);
+        v.range("rate_limit_per_s", self.rate_limit_per_s.into(), 0.001, 10_000.0);
+    }
 }
 
 /// One loop's state.

@@ -11,7 +11,8 @@
 //!   centroid beyond `cohesion_radius_m` (cohesion) and push apart within `separation_radius_m`
 //!   (separation).
 //! * **Flight**: when the family's reaction fires (see [`crate::reaction`]) every member runs away
-//!   from the drone, together, at `flee_speed_m_s` for `flee_duration_s`.
+//!   from the drone, together (along the line from the drone through the family's centre), at
+//!   `flee_speed_m_s` for `flee_duration_s`.
 //! * Every elephant keeps clear of the drone's body when it flies low, and of other elephants
 //!   (separation here, rigid-body contact in rapier).
 use bevy::math::{Vec2, Vec3};
@@ -85,7 +86,7 @@ const FOLLOW_STEER_GAIN: f32 = 0.5;
 pub fn steer_heading(config: &ElephantConfig, s: &Surroundings, noise: f32, dt_s: f32) -> f32 {
     let mut heading = s.heading_rad + config.heading_noise_rad_sqrt_s * dt_s.sqrt() * noise;
     let goal = match s.mode {
-        FamilyMode::Flee { from } => Some(((s.position - from).to_angle(), 4.0)),
+        FamilyMode::Flee { from } => Some(((s.family_centroid - from).to_angle(), 4.0)),
         _ if !s.is_matriarch => Some((s.matriarch_heading_rad, FOLLOW_STEER_GAIN)),
         FamilyMode::Raid { target } => Some(((target - s.position).to_angle(), RAID_STEER_GAIN)),
         _ => None,
@@ -113,8 +114,9 @@ pub fn desired_velocity(config: &ElephantConfig, s: &Surroundings) -> Vec2 {
         s.matriarch_velocity * w + own * (1.0 - w)
     };
     if let FamilyMode::Flee { from } = s.mode {
-        // Everyone runs directly away from the drone, keeping the family together.
-        v = (s.position - from).normalize_or_zero() * config.flee_speed_m_s;
+        // The family runs together, directly away from the drone as seen from its centre: each
+        // member running from its own bearing would scatter a family the drone is close to.
+        v = (s.family_centroid - from).normalize_or_zero() * config.flee_speed_m_s;
     }
     // Cohesion: pulled back toward the family beyond the cohesion radius (the matriarch too:
     // a leader waits for her family).

@@ -49,6 +49,38 @@ pub struct CameraConfig {
     pub max_gain: f32,
     /// Walking elephants' stride length (one full leg cycle), metres.
     pub elephant_stride_m: f32,
+    /// What the camera publishes: rendered frames with their truth, or the truth alone.
+    #[serde(default)]
+    pub output: CameraOutput,
+}
+
+/// What the simulated camera publishes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraOutput {
+    /// Rendered RGB frames (`CameraFrame`) and their ground truth (`CameraTruth`).
+    #[default]
+    Pixels,
+    /// The ground truth alone (`CameraTruth`, from [`crate::camera_truth`]): enough for the
+    /// simulated detector, and free of the renderer's cost (campaigns).
+    Truth,
+}
+
+impl CameraConfig {
+    /// The camera's geometry as the autonomy sees it (the resource the sim backend inserts).
+    pub fn geometry(&self) -> ehc_core::CameraGeometry {
+        ehc_core::CameraGeometry {
+            stabilised: self.stabilised,
+            mount_offset_m: Vec3::from_array(self.mount_offset_m),
+            ..ehc_core::CameraGeometry::new(
+                self.width_px,
+                self.height_px,
+                self.hfov_deg,
+                self.gimbal_pitch_deg,
+                self.gimbal_yaw_deg,
+            )
+        }
+    }
 }
 
 impl Validate for CameraConfig {
@@ -247,6 +279,7 @@ mod tests {
             max_exposure_ratio: 100.0,
             max_gain: 32.0,
             elephant_stride_m: 2.0,
+            output: CameraOutput::Pixels,
         }
     }
 
@@ -308,5 +341,25 @@ mod tests {
         let day = Lighting::from_sun(60.0, 180.0);
         let dusk = Lighting::from_sun(-4.0, 250.0);
         assert!(day.horizontal() > 0.5 && dusk.horizontal() < 1e-3);
+    }
+
+    #[test]
+    fn the_autonomy_geometry_projects_as_the_simulated_camera_does() {
+        for stabilised in [false, true] {
+            let c = CameraConfig { stabilised, mount_offset_m: [0.05, 0.0, -0.08], gimbal_yaw_deg: 12.0, ..config(-60.0) };
+            let camera = PinholeCamera::from_config(&c);
+            let geometry = c.geometry();
+            let attitude = Quat::from_rotation_z(1.1) * Quat::from_rotation_x(0.12) * Quat::from_rotation_y(-0.2);
+            let drone = Vec3::new(4.0, -7.0, 18.0);
+            let pose = CameraPose::on_drone(&c, drone, attitude);
+            for p in [Vec3::new(10.0, 5.0, 0.0), Vec3::new(-3.0, 2.0, 1.3), Vec3::new(20.0, -30.0, 0.5)] {
+                let (a, b) = (pose.project(&camera, p), geometry.project(p, drone, attitude));
+                match (a, b) {
+                    (Some(a), Some(b)) => assert!((a - b).length() < 1e-2, "{a} vs {b}"),
+                    (None, None) => {}
+                    other => panic!("{other:?}"),
+                }
+            }
+        }
     }
 }

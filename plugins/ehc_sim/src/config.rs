@@ -30,6 +30,47 @@ pub struct SimConfig {
     /// `[[sim.herds]]`: the families present at the start.
     #[serde(default)]
     pub herds: Vec<HerdSpawn>,
+    /// `[sim.faults]`: failures injected at set times (none by default).
+    #[serde(default)]
+    pub faults: FaultsConfig,
+}
+
+/// `[sim.faults]`: what breaks, and when (simulated seconds); every field is optional.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultsConfig {
+    /// The collars' radio link to the ground base goes silent (no packet is delivered after).
+    #[serde(default)]
+    pub radio_lost_at_s: Option<f64>,
+    /// The camera stops delivering frames.
+    #[serde(default)]
+    pub camera_lost_at_s: Option<f64>,
+    /// The link between the autonomy and the flight controller breaks: no vehicle state reaches
+    /// the autonomy and no command reaches the autopilot, which runs its own failsafe
+    /// (`[sim.drone] link_loss_land_after_s`).
+    #[serde(default)]
+    pub fc_link_lost_at_s: Option<f64>,
+}
+
+impl FaultsConfig {
+    /// Whether the fault at `at` has happened by `now_s`.
+    pub fn active(at: Option<f64>, now_s: f64) -> bool {
+        at.is_some_and(|t| now_s >= t)
+    }
+}
+
+impl Validate for FaultsConfig {
+    fn validate(&self, v: &mut Validator) {
+        for (name, at) in [
+            ("radio_lost_at_s", self.radio_lost_at_s),
+            ("camera_lost_at_s", self.camera_lost_at_s),
+            ("fc_link_lost_at_s", self.fc_link_lost_at_s),
+        ] {
+            if let Some(t) = at {
+                v.range(name, t, 0.0, 1.0e7);
+            }
+        }
+    }
 }
 
 /// `[sim.drone_gps]`.
@@ -85,6 +126,9 @@ pub struct DroneConfig {
     pub air_density_kg_m3: f32,
     /// Command timeout: hold position if no setpoint arrives for this long, seconds.
     pub command_timeout_s: f32,
+    /// The autopilot's link-loss failsafe: with the companion computer's link lost (no
+    /// setpoints) for this long it lands where it is, seconds.
+    pub link_loss_land_after_s: f32,
     /// Home pad start position offset above the ground, metres.
     pub start_height_m: f32,
 }
@@ -223,6 +267,7 @@ impl Validate for SimConfig {
         for (i, herd) in self.herds.iter().enumerate() {
             v.section(&format!("herds[{i}]"), herd);
         }
+        v.section("faults", &self.faults);
     }
 }
 
@@ -248,6 +293,7 @@ impl Validate for DroneConfig {
         v.range("drag_area_m2", self.drag_area_m2.into(), 0.0, 5.0);
         v.range("air_density_kg_m3", self.air_density_kg_m3.into(), 0.5, 1.5);
         v.range("command_timeout_s", self.command_timeout_s.into(), 0.05, 60.0);
+        v.range("link_loss_land_after_s", self.link_loss_land_after_s.into(), 0.1, 600.0);
         v.range("start_height_m", self.start_height_m.into(), 0.0, 10.0);
     }
 }

@@ -35,7 +35,13 @@ pub struct SimDrone {
     pub bee_sound_on: bool,
     /// Ground distance flown, metres.
     pub distance_flown_m: f32,
+    /// The autopilot's own failsafe, once it has taken over (e.g. `link_loss_land`).
+    pub failsafe: Option<&'static str>,
 }
+
+/// Descent speed of the autopilot's land-in-place failsafe, m/s (PX4 MPC_LAND_SPEED default 0.7;
+/// a hexacopter of this size lands at 1).
+const FAILSAFE_LAND_SPEED_M_S: f32 = 1.0;
 
 /// The simulated wind field.
 #[derive(Resource, Debug, Clone)]
@@ -67,6 +73,7 @@ pub fn spawn_drone(mut commands: Commands, sim: Res<SimConfigRes>, world: Res<Wo
             thrust_n: 0.0,
             bee_sound_on: false,
             distance_flown_m: 0.0,
+            failsafe: None,
         },
         RigidBody::Dynamic,
         Collider::cuboid(hx, hy, hz),
@@ -103,6 +110,9 @@ pub fn fly_drone(
         return;
     };
     let drone = &mut *drone;
+    // A broken companion link: nothing the autonomy says arrives.
+    let link_lost = crate::config::FaultsConfig::active(sim.0.faults.fc_link_lost_at_s, step.elapsed_s());
+    let (latest, sound) = if link_lost { (None, None) } else { (latest, sound) };
     if let Some(s) = sound {
         drone.bee_sound_on = s.on;
     }
@@ -116,6 +126,11 @@ pub fn fly_drone(
     // Lost setpoint stream: hold (PX4 offboard-loss behaviour, COM_OBL_RC_ACT "hold").
     if drone.command_age_s > sim.0.drone.command_timeout_s {
         drone.command = VelocityCommand::HOLD;
+    }
+    // Still nothing after the link-loss delay: the autopilot lands where it is.
+    if link_lost && drone.command_age_s > sim.0.drone.link_loss_land_after_s && (drone.armed || !drone.landed) {
+        drone.failsafe.get_or_insert("link_loss_land");
+        drone.command = VelocityCommand { up_m_s: -FAILSAFE_LAND_SPEED_M_S, ..VelocityCommand::HOLD };
     }
 
     let height = transform.translation.z - sim.0.drone.half_extents_m[2];
@@ -160,8 +175,12 @@ pub fn fly_drone(
 pub fn publish_vehicle_state(
     drones: Query<(&SimDrone, &Transform, &Velocity)>,
     step: Res<ControlStep>,
+    sim: Res<SimConfigRes>,
     mut out: MessageWriter<VehicleState>,
 ) {
+    if crate::config::FaultsConfig::active(sim.0.faults.fc_link_lost_at_s, step.elapsed_s()) {
+        return;
+    }
     for (drone, transform, velocity) in &drones {
         let yaw = enu_yaw(transform.rotation);
         out.write(VehicleState {

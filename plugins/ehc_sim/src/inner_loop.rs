@@ -164,6 +164,7 @@ pub(crate) mod tests {
             drag_area_m2: 0.08,
             air_density_kg_m3: 1.2,
             command_timeout_s: 0.5,
+            link_loss_land_after_s: 5.0,
             start_height_m: 0.2,
         }
     }

@@ -61,6 +61,7 @@
 pub mod battery;
 pub mod behaviour;
 pub mod camera;
+pub mod camera_truth;
 pub mod config;
 pub mod drone;
 pub mod drone_gps;

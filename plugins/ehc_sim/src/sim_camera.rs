@@ -1,13 +1,19 @@
 //! The simulated camera as a backend: renders what the gimbal camera under the rapier drone sees
 //! and publishes it as `CameraFrame` in `Sense`, exactly as a real camera driver would, with the
-//! frame's ground truth in [`LatestCameraTruth`].
+//! frame's ground truth in [`LatestCameraTruth`] and the `CameraTruth` message. With
+//! `output = "truth"` it publishes the truth alone ([`crate::camera_truth`]), without rendering.
+//!
+//! It inserts the camera's `CameraGeometry` for the autonomy, follows `CameraCommand` (on until
+//! told otherwise; off: nothing is published) and stops for good at `[sim.faults]
+//! camera_lost_at_s`.
 use std::sync::Arc;
 
 use bevy::prelude::*;
 use bevy_rapier3d::prelude::Velocity;
 use ehc_core::prelude::*;
 
-use crate::camera::{CameraConfig, CameraPose, Lighting};
+use crate::camera::{CameraConfig, CameraOutput, CameraPose, Lighting, PinholeCamera};
+use crate::config::FaultsConfig;
 use crate::drone::SimDrone;
 use crate::elephants::Elephant;
 use crate::render::{ElephantPose, GaitTracker, GtBox, Scene, SceneRenderer};
@@ -36,7 +42,11 @@ pub struct LatestCameraTruth {
 /// The camera's renderer and state.
 #[derive(Resource)]
 pub struct SimCamera {
-    renderer: SceneRenderer,
+    /// The renderer (`None` when the camera publishes truth alone).
+    renderer: Option<SceneRenderer>,
+    pinhole: PinholeCamera,
+    /// Whether the autonomy wants the camera on (`CameraCommand`).
+    pub powered: bool,
     config: CameraConfig,
     gait: GaitTracker,
     steps_per_frame: u64,
@@ -57,8 +67,12 @@ impl Plugin for SimCameraPlugin {
         // Validate has checked the rate is positive; a rate that does not divide the step rate
         // is rounded to the nearest whole number of steps per frame.
         let steps_per_frame = (step_hz / self.camera.frame_rate_hz).round().max(1.0) as u64;
-        app.insert_resource(SimCamera {
-            renderer: SceneRenderer::new(&self.camera, &world, sim.elephants.half_extents_m, seed),
+        let renderer = (self.camera.output == CameraOutput::Pixels)
+            .then(|| SceneRenderer::new(&self.camera, &world, sim.elephants.half_extents_m, seed));
+        app.insert_resource(self.camera.geometry()).insert_resource(SimCamera {
+            renderer,
+            pinhole: PinholeCamera::from_config(&self.camera),
+            powered: true,
             config: self.camera.clone(),
             gait: GaitTracker::default(),
             steps_per_frame,
@@ -82,8 +96,13 @@ fn publish_camera_frame(
     step: Res<ControlStep>,
     mut out: MessageWriter<CameraFrame>,
     mut truth_out: MessageWriter<ehc_core::messages::CameraTruth>,
+    mut power: MessageReader<CameraCommand>,
 ) {
-    if !step.index.is_multiple_of(camera.steps_per_frame) {
+    if let Some(c) = power.read().last() {
+        camera.powered = c.on;
+    }
+    let failed = FaultsConfig::active(sim.0.faults.camera_lost_at_s, step.elapsed_s());
+    if !step.index.is_multiple_of(camera.steps_per_frame) || !camera.powered || failed {
         return;
     }
     let Ok(drone) = drones.single() else { return };
@@ -109,28 +128,36 @@ fn publish_camera_frame(
     let pose = CameraPose::on_drone(&camera.config, drone.translation, drone.rotation);
     let unix_s = sim.0.start_unix_s as f64 + stamp_s;
     let lighting = Lighting::at(unix_s, world.base.lat_deg, world.base.lon_deg);
-    let frame = camera.renderer.render(
-        &pose,
-        &Scene { elephants: &poses, lighting, markers: &[] },
-        camera.next_frame_id,
-    );
+    let frame_id = camera.next_frame_id;
+    camera.next_frame_id += 1;
+    let (width, height) = (camera.pinhole.width, camera.pinhole.height);
+    let boxes = match camera.renderer.as_mut() {
+        Some(renderer) => {
+            let frame = renderer.render(&pose, &Scene { elephants: &poses, lighting, markers: &[] }, frame_id);
+            out.write(CameraFrame { frame_id, stamp_s, width, height, rgb: Arc::from(frame.rgb) });
+            frame.gt
+        }
+        None => crate::camera_truth::project_truth(
+            &camera.pinhole,
+            &pose,
+            &poses,
+            Vec3::from_array(sim.0.elephants.half_extents_m),
+        ),
+    };
     // The same truth as a message, for simulated sensors (the simulated detector) downstream.
     truth_out.write(ehc_core::messages::CameraTruth {
-        frame_id: camera.next_frame_id,
+        frame_id,
         stamp_s,
-        width: frame.width,
-        height: frame.height,
-        objects: frame.gt.iter().map(truth_object).collect(),
+        width,
+        height,
+        objects: boxes.iter().map(truth_object).collect(),
+        camera: Some(ehc_core::messages::TruthCamera {
+            position_m: pose.position_m,
+            rotation: pose.rotation,
+            focal_px: camera.pinhole.focal_px,
+        }),
     });
-    *truth = LatestCameraTruth { frame_id: camera.next_frame_id, stamp_s, pose: Some(pose), boxes: frame.gt };
-    out.write(CameraFrame {
-        frame_id: camera.next_frame_id,
-        stamp_s,
-        width: frame.width,
-        height: frame.height,
-        rgb: Arc::from(frame.rgb),
-    });
-    camera.next_frame_id += 1;
+    *truth = LatestCameraTruth { frame_id, stamp_s, pose: Some(pose), boxes };
 }
 
 /// A rendered box as the cross-plugin truth: COCO class 21 (elephant), the box's pixel extent.

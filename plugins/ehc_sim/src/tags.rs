@@ -36,6 +36,8 @@ pub struct SimTagsPlugin {
     pub keys: Vec<(u16, TagKey)>,
     /// Unix time at the start of the run, seconds (the collars' GPS time).
     pub start_unix_s: u64,
+    /// The link fails at this time (`[sim.faults] radio_lost_at_s`).
+    pub radio_lost_at_s: Option<f64>,
 }
 
 /// One collar on one elephant.
@@ -67,6 +69,7 @@ pub struct SimTags {
     pub sent: u64,
     /// Packets delivered.
     pub delivered: u64,
+    radio_lost_at_s: Option<f64>,
 }
 
 impl Plugin for SimTagsPlugin {
@@ -84,6 +87,7 @@ impl Plugin for SimTagsPlugin {
             rng: seeds.stream("sim.tags"),
             sent: 0,
             delivered: 0,
+            radio_lost_at_s: self.radio_lost_at_s,
         })
         .add_systems(FixedUpdate, run_collars.in_set(SimSystems::PublishSensors));
     }
@@ -154,6 +158,11 @@ fn run_collars(
         }
     }
     let due = tags.in_flight.partition_point(|(t, _)| *t <= now);
+    if crate::config::FaultsConfig::active(tags.radio_lost_at_s, now) {
+        // The link is down: what was on the way is lost.
+        tags.in_flight.drain(..due);
+        return;
+    }
     for (at, bytes) in tags.in_flight.drain(..due) {
         tags.delivered += 1;
         out.write(RadioBytes { stamp_s: at, bytes });

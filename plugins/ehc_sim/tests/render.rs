@@ -32,6 +32,7 @@ fn config(width: u32, height: u32) -> CameraConfig {
         max_exposure_ratio: 100.0,
         max_gain: 32.0,
         elephant_stride_m: 2.0,
+        output: ehc_sim::camera::CameraOutput::Pixels,
     }
 }
 

@@ -73,6 +73,9 @@ pub struct FlowConfig {
     /// Largest per-frame area change of the frame under the homography: the mapped frame's area
     /// must lie within `[1/x², x²]` of the frame's.
     pub background_max_scale_change: f64,
+    /// `[tracker.simulated]`: the flow made from a truth-only camera ([`crate::simulated`]).
+    #[serde(default)]
+    pub simulated: crate::simulated::SimulatedFlowConfig,
 }
 
 impl Default for FlowConfig {
@@ -102,12 +105,14 @@ impl Default for FlowConfig {
             background_min_inliers: 12,
             background_min_inlier_ratio: 0.5,
             background_max_scale_change: 1.25,
+            simulated: Default::default(),
         }
     }
 }
 
 impl Validate for FlowConfig {
     fn validate(&self, v: &mut Validator) {
+        v.section("simulated", &self.simulated);
         v.range("corners_per_1000_px2", f64::from(self.corners_per_1000_px2), 0.01, 1000.0);
         v.range("max_corners_per_box", f64::from(self.max_corners_per_box), 3.0, 10_000.0);
         v.range("corner_box_inset", f64::from(self.corner_box_inset), 0.0, 0.45);

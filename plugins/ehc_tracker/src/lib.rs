@@ -72,6 +72,7 @@ pub mod measurement;
 mod plugin;
 pub mod pyramid;
 pub mod sequence;
+pub mod simulated;
 pub mod tracker;
 
 pub use config::FlowConfig;
@@ -81,5 +82,6 @@ pub use measurement::{
     BoxMeasurement, CameraMotion, FitQuality, FlowResult, SkipCounts, SkipReason, SkippedBox,
 };
 pub use plugin::{FlowStats, FlowSystems, FlowTrackerPlugin, FlowTrackerState};
+pub use simulated::{SimulatedFlowConfig, SimulatedFlowPlugin};
 pub use sequence::{ImageSequence, RgbFrame, SequenceError};
 pub use tracker::FlowTracker;

@@ -32,4 +32,17 @@ pub struct CameraTruth {
     pub height: u32,
     /// The visible objects.
     pub objects: Vec<TruthObject>,
+    /// Where the camera was (simulated sensors derive camera motion from it), if known.
+    pub camera: Option<TruthCamera>,
+}
+
+/// The camera's true pose and focal length for one frame (principal point at the image centre).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthCamera {
+    /// Optical centre, ENU metres.
+    pub position_m: Vec3,
+    /// Camera → world rotation (camera x right, y down, z forward).
+    pub rotation: Quat,
+    /// Focal length, pixels.
+    pub focal_px: f32,
 }

@@ -72,3 +72,11 @@ pub struct SoundCommand {
     /// On or off.
     pub on: bool,
 }
+
+/// Switch the camera (and what it feeds: detector, tracker) on or off. `Control`; a backend
+/// that never receives one keeps its camera on.
+#[derive(Message, Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CameraCommand {
+    /// On or off.
+    pub on: bool,
+}

@@ -1,0 +1,579 @@
+//! The herding mission as a Bevy state machine ([`MissionState`]):
+//!
+//! ```text
+//! Idle ─dispatch→ Takeoff ─at cruise height→ Transit ─near the tag→ Acquire ─target matched→ Herd
+//!   ↑                                                   ↑   (search circle; timeout → Return) │
+//!   │                                                   └────────── target lost ─────────────┤
+//! Land ←─over home── Return ←──────────── expelled / low battery / geofence ─────────────────┘
+//! LinkLost: the flight controller stopped answering; its own failsafe flies (hold, land).
+//! ```
+//!
+//! Every transition is a `MissionEvent` whose `kind` says why (`dispatch`, `expelled`,
+//! `return_low_battery`, `geofence_no_fly`, `target_lost`, …) and whose reason reads
+//! `"Herd → Return: …"`.
+//!
+//! * **Transit** flies at cruise height to the acquisition point: the stand-off point (see
+//!   [`crate::herding`]) of the tag's latest fix predicted forward by the tag's velocity. The
+//!   camera is switched on within `camera_on_within_m`.
+//! * **Acquire** descends to the herding height at that point, facing the predicted position,
+//!   and picks the confirmed elephant track whose ground point (the box centre on the plane at
+//!   the target's height, through the camera's geometry) is nearest the prediction, within
+//!   `match_radius_m`. Nothing after `search_after_s`: it circles the prediction at the stand-off
+//!   distance, facing in. Nothing after `acquire_timeout_s`: Return.
+//! * **Herd**: the target and every track within `herd_radius_m` of it are the herd; the visual
+//!   servo (`ehc_pid`) keeps their centroid centred at the stand-off range; a lateral term moves
+//!   the drone around the herd onto the protected area's side, the herd's estimated velocity is
+//!   fed forward, and the bee sound is on. Expelled when every tagged elephant of the herd is
+//!   `expel_margin_m` beyond the boundary and moving away (tag fix while fresh; the visual
+//!   estimate once the collar sleeps: "tag stale → stay on the visual target").
+//! * **Failsafes** (checked in Takeoff, Transit, Acquire and Herd): battery reserve → Return;
+//!   geofence → hold, then Return; no vehicle state for `fc_link_timeout_s` → LinkLost.
+use bevy::prelude::*;
+use ehc_core::prelude::*;
+use ehc_pid::{ServoCommand, ServoGoal, ServoSystems, ServoTarget};
+
+use crate::failsafe::{charge_left_after_return, geofence_breach};
+use crate::ground_base::{GroundBaseSystems, HerdTags};
+use crate::guidance::{Facing, fly_to, to_body};
+use crate::herding::{is_expelled, outward, standoff_point};
+use crate::waypoints::{MissionConfig, MissionSystems};
+
+/// COCO class id of an elephant.
+const ELEPHANT_CLASS: u16 = 21;
+
+/// Where the sortie is.
+#[derive(States, Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum MissionState {
+    /// On the pad, waiting for a dispatch.
+    #[default]
+    Idle,
+    /// Climbing over home to cruise height.
+    Takeoff,
+    /// Flying to the tag's predicted position.
+    Transit,
+    /// Looking for the target with the camera.
+    Acquire,
+    /// Pushing the herd out with the bee sound.
+    Herd,
+    /// Flying home.
+    Return,
+    /// Landing on the pad.
+    Land,
+    /// The flight controller does not answer; its own failsafe flies.
+    LinkLost,
+}
+
+impl MissionState {
+    /// Short name for events and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            MissionState::Idle => "Idle",
+            MissionState::Takeoff => "Takeoff",
+            MissionState::Transit => "Transit",
+            MissionState::Acquire => "Acquire",
+            MissionState::Herd => "Herd",
+            MissionState::Return => "Return",
+            MissionState::Land => "Land",
+            MissionState::LinkLost => "LinkLost",
+        }
+    }
+
+    /// States in which the failsafes are checked.
+    fn guarded(self) -> bool {
+        matches!(self, MissionState::Takeoff | MissionState::Transit | MissionState::Acquire | MissionState::Herd)
+    }
+}
+
+/// The latest estimate of one tag from its reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TagEstimate {
+    /// Tag id.
+    pub tag_id: u16,
+    /// Latest fix, ENU metres.
+    pub position_m: Vec3,
+    /// Velocity from consecutive fixes (low-pass filtered), ENU m/s.
+    pub velocity_m_s: Vec3,
+    /// When the latest fix was received, seconds.
+    pub stamp_s: f64,
+}
+
+impl TagEstimate {
+    /// Ground position predicted to `now_s`, at most `max_s` ahead of the fix.
+    pub fn predict(&self, now_s: f64, max_s: f32) -> Vec2 {
+        let ahead = ((now_s - self.stamp_s) as f32).clamp(0.0, max_s);
+        (self.position_m + self.velocity_m_s * ahead).truncate()
+    }
+}
+
+/// The herd as the camera sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HerdEstimate {
+    /// Centre on the ground, ENU metres.
+    pub position_m: Vec2,
+    /// Velocity, ENU m/s (low-pass filtered).
+    pub velocity_m_s: Vec2,
+    /// When it was last seen, seconds.
+    pub stamp_s: f64,
+}
+
+/// The sortie's memory.
+#[derive(Resource, Debug, Clone, Default)]
+pub struct Sortie {
+    /// The tag the ground base dispatched the drone to.
+    pub target_tag: Option<u16>,
+    /// The tagged elephants of its herd (all must be expelled).
+    pub herd_tags: Vec<u16>,
+    /// Where the dispatch said the tag was.
+    pub dispatch_position_m: Option<Vec3>,
+    /// When the current state was entered, seconds.
+    pub since_s: f64,
+    /// The track being herded.
+    pub target_track: Option<u64>,
+    /// The herd's tracks.
+    pub herd_tracks: Vec<u64>,
+    /// The herd as seen.
+    pub herd: Option<HerdEstimate>,
+    /// Hover in place until then (after a geofence breach), seconds.
+    pub hold_until_s: f64,
+    /// When the mission decided the herd was expelled.
+    pub expelled_at_s: Option<f64>,
+    /// Sorties flown to the end (landed back home).
+    pub completed: u32,
+    /// Whether "tag stale" was reported in this herding phase.
+    pub tag_stale_reported: bool,
+    /// The drone's current, filtered, amperes.
+    pub current_a: f32,
+    /// Failsafes that fired, by kind, in order.
+    pub failsafes: Vec<String>,
+    /// The latest vehicle state.
+    pub vehicle: Option<VehicleState>,
+    /// Tags' estimates.
+    pub tags: Vec<TagEstimate>,
+}
+
+impl Sortie {
+    /// Whether the mission has nothing more to do: a sortie flown back to Idle, or the link to
+    /// the flight controller lost (its failsafe then owns the vehicle).
+    pub fn over(&self, state: MissionState) -> bool {
+        (state == MissionState::Idle && self.completed > 0) || state == MissionState::LinkLost
+    }
+
+    /// The target tag's estimate.
+    pub fn target_estimate(&self) -> Option<&TagEstimate> {
+        self.target_tag.and_then(|id| self.tags.iter().find(|t| t.tag_id == id))
+    }
+}
+
+/// `[mission]` and the herds' tags, as resources.
+#[derive(Resource, Debug, Clone)]
+pub struct HerdMissionConfig {
+    /// `[mission]`.
+    pub mission: MissionConfig,
+    /// `[[ground_base.herds]]`.
+    pub herds: Vec<HerdTags>,
+}
+
+/// Adds the herding mission. Needs Bevy's `StatesPlugin`, the ground base
+/// ([`crate::GroundBasePlugin`]) and the visual servo (`ehc_pid::VisualServoPlugin`).
+pub struct HerdMissionPlugin {
+    /// `[mission]`.
+    pub mission: MissionConfig,
+    /// `[[ground_base.herds]]`: which tags go together.
+    pub herds: Vec<HerdTags>,
+}
+
+impl Plugin for HerdMissionPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_state::<MissionState>()
+            .insert_resource(HerdMissionConfig { mission: self.mission.clone(), herds: self.herds.clone() })
+            .init_resource::<Sortie>()
+            .init_resource::<ServoTarget>()
+            .configure_sets(FixedUpdate, MissionSystems::Advance.in_set(EhcPhase::Decide).after(GroundBaseSystems))
+            .configure_sets(
+                FixedUpdate,
+                MissionSystems::Command.in_set(EhcPhase::Control).after(ServoSystems::Compute),
+            )
+            .add_systems(FixedUpdate, advance.in_set(MissionSystems::Advance))
+            .add_systems(FixedUpdate, command.in_set(MissionSystems::Command));
+    }
+}
+
+/// Writes transitions and their reasons.
+struct Transitions<'a, 'w> {
+    next: &'a mut NextState<MissionState>,
+    events: &'a mut MessageWriter<'w, MissionEvent>,
+    now: f64,
+    from: MissionState,
+    done: bool,
+}
+
+impl Transitions<'_, '_> {
+    fn go(&mut self, sortie: &mut Sortie, to: MissionState, kind: &str, reason: String) {
+        if self.done {
+            return;
+        }
+        self.done = true;
+        self.next.set(to);
+        sortie.since_s = self.now;
+        self.events.write(MissionEvent {
+            stamp_s: self.now,
+            kind: kind.into(),
+            reason: format!("{} → {}: {reason}", self.from.name(), to.name()),
+        });
+    }
+}
+
+fn update_tags(sortie: &mut Sortie, reports: &mut MessageReader<TagReport>, filter_s: f32) {
+    for r in reports.read() {
+        let p = r.fix.enu_m;
+        match sortie.tags.iter_mut().find(|t| t.tag_id == r.tag_id) {
+            Some(t) => {
+                let dt = (r.stamp_s - t.stamp_s) as f32;
+                if dt > 0.05 {
+                    let raw = (p - t.position_m) / dt;
+                    let a = dt / (filter_s + dt);
+                    t.velocity_m_s += (raw - t.velocity_m_s) * a;
+                    t.position_m = p;
+                    t.stamp_s = r.stamp_s;
+                }
+            }
+            None => sortie.tags.push(TagEstimate { tag_id: r.tag_id, position_m: p, velocity_m_s: Vec3::ZERO, stamp_s: r.stamp_s }),
+        }
+    }
+}
+
+/// Where the target is believed to be now: the herd as seen, else the tag predicted, else the
+/// dispatch position.
+fn target_ground(sortie: &Sortie, c: &MissionConfig, now: f64) -> Option<Vec2> {
+    let seen = sortie.herd.filter(|h| now - h.stamp_s < f64::from(c.herd.lost_target_after_s));
+    seen.map(|h| h.position_m)
+        .or_else(|| sortie.target_estimate().map(|t| t.predict(now, c.herd.max_prediction_s)))
+        .or_else(|| sortie.dispatch_position_m.map(|p| p.truncate()))
+}
+
+/// Ground points of the confirmed elephant tracks measured (by detection or flow) in `tracks`.
+fn track_points(tracks: &Tracks, camera: &CameraGeometry, state: &VehicleState, height: f32) -> Vec<(u64, Vec2)> {
+    tracks
+        .tracks
+        .iter()
+        .filter(|t| t.confirmed && t.class_id == ELEPHANT_CLASS && t.source != BoxSource::Prediction)
+        .filter_map(|t| {
+            let centre = Vec2::new(t.bbox.x_min + t.bbox.x_max, t.bbox.y_min + t.bbox.y_max) * 0.5;
+            camera.intersect_height(centre, state.position_m, state.attitude, height).map(|p| (t.id, p.truncate()))
+        })
+        .collect()
+}
+
+#[allow(clippy::too_many_arguments)]
+fn advance(
+    state: Res<State<MissionState>>,
+    mut next: ResMut<NextState<MissionState>>,
+    mut sortie: ResMut<Sortie>,
+    config: Res<HerdMissionConfig>,
+    world: Res<WorldConfig>,
+    camera: Option<Res<CameraGeometry>>,
+    servo_cfg: Option<Res<ehc_pid::VisualServo>>,
+    mut vehicle: MessageReader<VehicleState>,
+    mut reports: MessageReader<TagReport>,
+    mut dispatch: MessageReader<DispatchRequest>,
+    mut tracks: MessageReader<Tracks>,
+    mut servo: MessageReader<ServoCommand>,
+    mut servo_target: ResMut<ServoTarget>,
+    step: Res<ControlStep>,
+    mut events: MessageWriter<MissionEvent>,
+) {
+    let c = &config.mission;
+    let h = &c.herd;
+    let f = &c.failsafe;
+    let now = step.elapsed_s();
+    let dt = step.dt_s as f32;
+    let sortie = &mut *sortie;
+    if let Some(v) = vehicle.read().last() {
+        sortie.vehicle = Some(*v);
+        let a = dt / (2.0 + dt);
+        sortie.current_a += (v.battery.current_a - sortie.current_a) * a;
+    }
+    update_tags(sortie, &mut reports, h.velocity_filter_s);
+    let latest_tracks = tracks.read().last().cloned();
+    let latest_servo = servo.read().last().cloned();
+    let requests: Vec<DispatchRequest> = dispatch.read().cloned().collect();
+    let Some(vs) = sortie.vehicle else { return };
+    let s = *state.get();
+    let mut t = Transitions { next: &mut next, events: &mut events, now, from: s, done: false };
+    let home = Vec2::from_array(world.home_m);
+
+    // The link to the flight controller.
+    let silent_s = now - vs.stamp_s;
+    if s != MissionState::Idle && s != MissionState::LinkLost && silent_s > f64::from(f.fc_link_timeout_s) {
+        sortie.failsafes.push("fc_link_lost".into());
+        t.go(sortie, MissionState::LinkLost, "fc_link_lost", format!("no vehicle state for {silent_s:.1} s: the flight controller's failsafe flies"));
+    }
+    if s == MissionState::LinkLost && silent_s < 0.5 {
+        t.go(sortie, MissionState::Return, "fc_link_restored", "vehicle state is back".into());
+    }
+    // Battery and geofence.
+    if s.guarded() {
+        let left = charge_left_after_return(f, &vs.battery, sortie.current_a, vs.position_m, home, c.cruise_speed_m_s, c.landing_speed_m_s);
+        if left < f.battery_reserve {
+            sortie.failsafes.push("return_low_battery".into());
+            t.go(
+                sortie,
+                MissionState::Return,
+                "return_low_battery",
+                format!("{:.0}% left, {:.0}% after the flight home: reserve is {:.0}%", vs.battery.remaining * 100.0, left * 100.0, f.battery_reserve * 100.0),
+            );
+        }
+        let airborne = matches!(s, MissionState::Transit | MissionState::Acquire | MissionState::Herd);
+        if let Some((kind, why)) = geofence_breach(f, vs.position_m, home, airborne) {
+            sortie.failsafes.push(kind.into());
+            sortie.hold_until_s = now + f64::from(f.hold_before_return_s);
+            t.go(sortie, MissionState::Return, kind, format!("{why}: hold, then return"));
+        }
+    }
+
+    let area = &world.protected_area;
+    let mut goal = None;
+    match s {
+        MissionState::Idle => {
+            if let Some(r) = requests.first().filter(|_| vs.landed) {
+                sortie.target_tag = Some(r.tag_id);
+                sortie.herd_tags = config
+                    .herds
+                    .iter()
+                    .find(|herd| herd.tags.contains(&r.tag_id))
+                    .map_or_else(|| vec![r.tag_id], |herd| herd.tags.clone());
+                sortie.dispatch_position_m = Some(r.position_m);
+                sortie.target_track = None;
+                sortie.herd = None;
+                sortie.expelled_at_s = None;
+                t.go(sortie, MissionState::Takeoff, "dispatch", format!("tag {} is inside the protected area at {:.0?}", r.tag_id, r.position_m.truncate()));
+            }
+        }
+        MissionState::Takeoff => {
+            if vs.position_m.z >= h.cruise_altitude_m - 1.5 {
+                t.go(sortie, MissionState::Transit, "transit", format!("at {:.0} m", vs.position_m.z));
+            }
+        }
+        MissionState::Transit => {
+            if let Some(target) = target_ground(sortie, c, now) {
+                let point = standoff_point(area, target, h.standoff_m);
+                let d = point.distance(vs.position_m.truncate());
+                if d < h.acquire_within_m {
+                    t.go(sortie, MissionState::Acquire, "acquire", format!("{d:.0} m from the acquisition point"));
+                }
+            }
+        }
+        MissionState::Acquire => {
+            let elapsed = (now - sortie.since_s) as f32;
+            let target = target_ground(sortie, c, now);
+            let matched = match (&latest_tracks, &camera, target) {
+                (Some(frame), Some(cam), Some(target)) => track_points(frame, cam, &vs, servo_height(&servo_cfg))
+                    .into_iter()
+                    .map(|(id, p)| (id, p, p.distance(target)))
+                    .filter(|(_, _, d)| *d < h.match_radius_m)
+                    .min_by(|a, b| a.2.total_cmp(&b.2)),
+                _ => None,
+            };
+            if let Some((id, p, d)) = matched {
+                sortie.target_track = Some(id);
+                sortie.herd_tracks = vec![id];
+                sortie.herd = Some(HerdEstimate { position_m: p, velocity_m_s: Vec2::ZERO, stamp_s: now });
+                sortie.tag_stale_reported = false;
+                goal = Some(ServoGoal { track_ids: vec![id], standoff_m: h.standoff_m });
+                t.go(sortie, MissionState::Herd, "target_acquired", format!("track {id}, {d:.1} m from the tag's predicted position"));
+            } else if elapsed > h.acquire_timeout_s {
+                t.go(sortie, MissionState::Return, "target_not_found", format!("nothing matched the tag in {elapsed:.0} s"));
+            }
+        }
+        MissionState::Herd => {
+            // The herd's tracks, around the target (or its nearest successor).
+            if let (Some(frame), Some(cam)) = (&latest_tracks, &camera) {
+                let points = track_points(frame, cam, &vs, servo_height(&servo_cfg));
+                let anchor = sortie.herd.map(|e| e.position_m);
+                let target_point = points.iter().find(|(id, _)| Some(*id) == sortie.target_track).map(|p| p.1);
+                let centre = target_point.or_else(|| {
+                    anchor.and_then(|a| {
+                        points.iter().filter(|(_, p)| p.distance(a) < h.herd_radius_m).min_by(|x, y| x.1.distance(a).total_cmp(&y.1.distance(a))).map(|x| {
+                            sortie.target_track = Some(x.0);
+                            x.1
+                        })
+                    })
+                });
+                if let Some(centre) = centre {
+                    sortie.herd_tracks = points.iter().filter(|(_, p)| p.distance(centre) < h.herd_radius_m).map(|x| x.0).collect();
+                }
+            }
+            // The herd as the servo saw it in its latest frame.
+            if let Some(cmd) = latest_servo.as_ref().filter(|cmd| cmd.seen_age_s == 0.0)
+                && let Some(e) = cmd.errors
+            {
+                let p = e.target_m.truncate();
+                sortie.herd = Some(match sortie.herd {
+                    Some(prev) if cmd.stamp_s > prev.stamp_s => {
+                        let dt = (cmd.stamp_s - prev.stamp_s) as f32;
+                        let raw = (p - prev.position_m) / dt;
+                        let a = dt / (h.velocity_filter_s + dt);
+                        HerdEstimate { position_m: p, velocity_m_s: prev.velocity_m_s + (raw - prev.velocity_m_s) * a, stamp_s: cmd.stamp_s }
+                    }
+                    _ => HerdEstimate { position_m: p, velocity_m_s: Vec2::ZERO, stamp_s: cmd.stamp_s },
+                });
+            }
+            let seen_age = sortie.herd.map_or(f64::INFINITY, |e| now - e.stamp_s);
+            // Tags: fresh fixes, or the visual estimate once they are stale.
+            let stale = |tag: &u16| {
+                sortie.tags.iter().find(|e| e.tag_id == *tag).is_none_or(|e| now - e.stamp_s > f64::from(h.tag_stale_after_s))
+            };
+            if !sortie.tag_stale_reported && sortie.herd_tags.iter().any(stale) {
+                sortie.tag_stale_reported = true;
+                t.events.write(MissionEvent { stamp_s: now, kind: "tag_stale".into(), reason: "tag reports are stale: herding on the visual target".into() });
+            }
+            let expelled = sortie.herd_tags.iter().all(|tag| {
+                let fresh = sortie.tags.iter().find(|e| e.tag_id == *tag).filter(|e| now - e.stamp_s <= f64::from(h.tag_stale_after_s));
+                let estimate = match fresh {
+                    Some(e) => Some((e.predict(now, h.max_prediction_s), e.velocity_m_s.truncate())),
+                    None => sortie.herd.filter(|_| seen_age < 1.0).map(|e| (e.position_m, e.velocity_m_s)),
+                };
+                estimate.is_some_and(|(p, v)| is_expelled(area, p, v, h.expel_margin_m, h.expel_outward_speed_m_s))
+            });
+            if expelled {
+                sortie.expelled_at_s = Some(now);
+                t.go(sortie, MissionState::Return, "expelled", format!("every tagged elephant of the herd is {:.0} m beyond the boundary and moving away", h.expel_margin_m));
+            } else if seen_age > f64::from(h.lost_target_after_s) {
+                sortie.target_track = None;
+                sortie.herd_tracks.clear();
+                t.go(sortie, MissionState::Acquire, "target_lost", format!("target unseen for {seen_age:.1} s: re-acquire from GPS"));
+            } else {
+                goal = Some(ServoGoal { track_ids: sortie.herd_tracks.clone(), standoff_m: h.standoff_m });
+            }
+        }
+        MissionState::Return => {
+            let d = vs.position_m.truncate().distance(home);
+            if now >= sortie.hold_until_s && d < h.home_radius_m && vs.velocity_m_s.truncate().length() < 0.5 {
+                t.go(sortie, MissionState::Land, "land", format!("{d:.1} m from home"));
+            }
+        }
+        MissionState::Land => {
+            if vs.landed && !vs.armed {
+                sortie.completed += 1;
+                t.go(sortie, MissionState::Idle, "landed", "disarmed on the pad".into());
+            }
+        }
+        MissionState::LinkLost => {}
+    }
+    if servo_target.0 != goal {
+        servo_target.0 = goal;
+    }
+}
+
+fn servo_height(servo: &Option<Res<ehc_pid::VisualServo>>) -> f32 {
+    servo.as_ref().map_or(1.3, |s| s.config().target_height_m)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn command(
+    state: Res<State<MissionState>>,
+    sortie: Res<Sortie>,
+    config: Res<HerdMissionConfig>,
+    world: Res<WorldConfig>,
+    mut servo: MessageReader<ServoCommand>,
+    step: Res<ControlStep>,
+    mut velocity_out: MessageWriter<VelocityCommand>,
+    mut sound_out: MessageWriter<SoundCommand>,
+    mut camera_out: MessageWriter<CameraCommand>,
+) {
+    let c = &config.mission;
+    let h = &c.herd;
+    let now = step.elapsed_s();
+    let s = *state.get();
+    let servo = servo.read().last().cloned();
+    let Some(vs) = sortie.vehicle else { return };
+    let home = Vec2::from_array(world.home_m);
+    let area = &world.protected_area;
+    let target = target_ground(&sortie, c, now);
+    let near_target = target.is_some_and(|p| p.distance(vs.position_m.truncate()) < h.camera_on_within_m);
+    let camera_on = match s {
+        MissionState::Acquire | MissionState::Herd => true,
+        MissionState::Transit => near_target,
+        _ => false,
+    };
+    camera_out.write(CameraCommand { on: camera_on });
+    // The sound only from the protected area's side: from elsewhere it would push the herd the
+    // wrong way.
+    let on_side = target.is_some_and(|p| bearing_error(area, p, vs.position_m.truncate()).abs() < h.sound_within_rad());
+    sound_out.write(SoundCommand { on: s == MissionState::Herd && on_side });
+    let cmd = match s {
+        MissionState::Idle | MissionState::LinkLost => return,
+        MissionState::Takeoff => fly_to(c, &vs, home.extend(h.cruise_altitude_m), false, Facing::Keep),
+        MissionState::Transit => match target {
+            Some(p) => fly_to(c, &vs, standoff_point(area, p, h.standoff_m).extend(h.cruise_altitude_m), false, Facing::Travel),
+            None => VelocityCommand::HOLD,
+        },
+        MissionState::Acquire => match target {
+            Some(p) => {
+                let searching = (now - sortie.since_s) as f32 > h.search_after_s;
+                let point = if searching {
+                    // Circle the prediction at the stand-off distance, facing in.
+                    let angle = (now - sortie.since_s) as f32 * h.search_speed_m_s / h.standoff_m;
+                    let start = -outward(area, p);
+                    p + Vec2::from_angle(angle).rotate(start) * h.standoff_m
+                } else {
+                    standoff_point(area, p, h.standoff_m)
+                };
+                fly_to(c, &vs, point.extend(h.herd_altitude_m), false, Facing::Toward(p))
+            }
+            None => VelocityCommand::HOLD,
+        },
+        MissionState::Herd => herd_command(c, &sortie, &vs, area, servo.as_ref(), target),
+        MissionState::Return if now < sortie.hold_until_s => VelocityCommand::HOLD,
+        MissionState::Return => fly_to(c, &vs, home.extend(h.cruise_altitude_m), false, Facing::Travel),
+        MissionState::Land => fly_to(c, &vs, home.extend(0.0), true, Facing::Keep),
+    };
+    velocity_out.write(cmd);
+}
+
+/// How far the drone is around the herd from the stand-off bearing: the signed angle from the
+/// herd→drone direction to the herd→stand-off-point direction, radians (positive
+/// counter-clockwise).
+fn bearing_error(area: &ehc_core::world::ProtectedArea, herd: Vec2, drone: Vec2) -> f32 {
+    let wanted = -outward(area, herd);
+    let now = (drone - herd).normalize_or(wanted);
+    now.angle_to(wanted)
+}
+
+/// The herding command: the servo's range and bearing loops, a move around the herd onto the
+/// stand-off bearing, the herd's velocity fed forward, and the herding height held.
+///
+/// The move around the herd is tangential (perpendicular to the herd→drone line) at
+/// `orbit_gain · φ · d` m/s for a bearing error `φ` at stand-off `d`, up to the cruise speed, so a
+/// drone that arrives behind the herd circles round it at the stand-off range instead of
+/// pushing it the wrong way; the range loop keeps the distance meanwhile.
+fn herd_command(
+    c: &MissionConfig,
+    sortie: &Sortie,
+    vs: &VehicleState,
+    area: &ehc_core::world::ProtectedArea,
+    servo: Option<&ServoCommand>,
+    target: Option<Vec2>,
+) -> VelocityCommand {
+    let h = &c.herd;
+    let Some(centre) = target else { return VelocityCommand::HOLD };
+    let point = standoff_point(area, centre, h.standoff_m);
+    let fresh = servo.filter(|s| s.errors.is_some() && s.seen_age_s < f64::from(h.lost_target_after_s));
+    let Some(servo) = fresh else {
+        return fly_to(c, vs, point.extend(h.herd_altitude_m), false, Facing::Toward(centre));
+    };
+    let heading = vs.heading_rad;
+    let drone = vs.position_m.truncate();
+    let radial = (drone - centre).normalize_or(-outward(area, centre));
+    let phi = bearing_error(area, centre, drone);
+    let tangential = radial.perp() * (h.orbit_gain * phi * h.standoff_m).clamp(-c.cruise_speed_m_s, c.cruise_speed_m_s);
+    let velocity = sortie.herd.map_or(Vec2::ZERO, |e| e.velocity_m_s) * h.feed_forward + tangential;
+    let (ff_forward, ff_right) = to_body(velocity, heading);
+    let up = (c.altitude_gain * (h.herd_altitude_m - vs.position_m.z)).clamp(-c.vertical_speed_m_s, c.vertical_speed_m_s);
+    VelocityCommand {
+        forward_m_s: servo.forward_m_s + ff_forward,
+        right_m_s: servo.right_m_s + ff_right,
+        up_m_s: up,
+        yaw_rate_rad_s: servo.yaw_rate_rad_s,
+    }
+}
