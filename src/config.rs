@@ -71,6 +71,8 @@ pub struct EhcConfig {
     pub sim: SimConfig,
     /// `[output]`.
     pub output: OutputConfig,
+    /// `[campaign]`: the ranges `ehc campaign` draws runs from.
+    pub campaign: crate::campaign::CampaignConfig,
 }
 
 impl Validate for ScenarioInfo {
@@ -105,6 +107,10 @@ impl Validate for EhcConfig {
         v.section("servo", &self.servo);
         v.section("sim", &self.sim);
         v.section("output", &self.output);
+        v.section("campaign", &self.campaign);
+        if self.sim.camera.output == ehc_sim::camera::CameraOutput::Truth && self.detector.backend != ehc_detector::config::DetectorBackend::Simulated {
+            v.fail("sim.camera.output", "\"truth\" publishes no pixels: it needs detector.backend = \"simulated\"");
+        }
         // The camera exposes on control steps: its period must be a whole number of them.
         let steps = self.core.step_hz / self.sim.camera.frame_rate_hz;
         if !(steps >= 1.0 - 1e-9 && (steps - steps.round()).abs() < 1e-6) {

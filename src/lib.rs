@@ -6,6 +6,7 @@
 //!
 //! * [`config`] — the whole configuration, `configs/default.toml` + a scenario overlay.
 //! * [`app`] — the autonomy plugins (shared by every backend) plus the simulated backend.
+//! * [`campaign`] — `ehc campaign`: randomized runs in parallel, `summary.json` and plots.
 //! * [`record`] — outcome metrics and `trajectories.csv` from the simulator's ground truth.
 //! * [`report`] — `report.json`.
 //! * [`plot`] — `map.png`.
@@ -14,6 +15,7 @@
 //! * [`run`] — [`run::Simulation`] (step it yourself, as tests do) and [`run::run_scenario`].
 //! * [`track`] — `ehc track --images`: the flow + association pipeline on an image sequence.
 pub mod app;
+pub mod campaign;
 pub mod config;
 pub mod detect;
 pub mod plot;

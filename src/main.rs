@@ -42,6 +42,29 @@ enum Command {
         #[arg(long, value_name = "N", default_value_t = 3)]
         repeat: u32,
     },
+    /// Run many randomized intrusions of a scenario in parallel and summarise them
+    /// (summary.json, histograms, a map of all tracks).
+    Campaign {
+        /// Scenario file, overlaid on the base configuration; its `[campaign]` gives the ranges
+        /// [default: configs/scenarios/default.toml]
+        #[arg(long, value_name = "FILE")]
+        scenario: Option<PathBuf>,
+        /// Base configuration with every parameter [default: configs/default.toml]
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Number of runs
+        #[arg(long, value_name = "N")]
+        runs: usize,
+        /// Seed of the first run (run i uses seed + i) [default: the scenario's `core.seed`]
+        #[arg(long, value_name = "S")]
+        seed: Option<u64>,
+        /// Runs in parallel [default: the number of cores]
+        #[arg(long, value_name = "J")]
+        jobs: Option<usize>,
+        /// Output directory (created if missing)
+        #[arg(long, value_name = "DIR", default_value = "out/campaign")]
+        out: PathBuf,
+    },
     /// Track MOTChallenge detections and write MOTChallenge results: Kalman + association on the
     /// detections alone, or, with --images, the full optical-flow pipeline on the frames.
     Track {
@@ -204,6 +227,52 @@ fn run(cli: Cli) -> Result<()> {
                 "battery used {:.1}%, distance flown {:.0} m",
                 100.0 * r.outcome.battery_used,
                 r.outcome.distance_flown_m
+            );
+            for f in &output.files {
+                println!("wrote {}", f.display());
+            }
+            Ok(())
+        }
+        Command::Campaign { scenario, config, runs, seed, jobs, out } => {
+            anyhow::ensure!(runs >= 1, "--runs must be at least 1");
+            let base = config.unwrap_or_else(default_config_path);
+            let scenario = scenario.unwrap_or_else(default_scenario_path);
+            let cfg = load(&base, Some(&scenario))?;
+            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            anyhow::ensure!(jobs >= 1, "--jobs must be at least 1");
+            let options = ehc::campaign::CampaignOptions {
+                runs,
+                seed: seed.unwrap_or(cfg.core.seed),
+                jobs,
+                out_dir: Some(out),
+                progress: std::io::stderr().is_terminal(),
+            };
+            let started = std::time::Instant::now();
+            let output = ehc::campaign::run_campaign(&cfg, &options)?;
+            let s = &output.summary;
+            let secs = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0} s"));
+            println!(
+                "{}: {} runs from seed {} in {:.0} s: {} expelled ({:.1}%, 95% CI {:.1}-{:.1}%), median time to expel {}, p90 {}",
+                s.scenario,
+                s.runs,
+                s.seed,
+                started.elapsed().as_secs_f64(),
+                s.expelled,
+                100.0 * s.success_rate,
+                100.0 * s.success_rate_95[0],
+                100.0 * s.success_rate_95[1],
+                secs(s.median_time_to_expel_s),
+                secs(s.p90_time_to_expel_s)
+            );
+            println!(
+                "min drone-elephant distance {}, lowest battery {}, below reserve {}, crashes {}, errors {}, failsafes {:?}, median trajectory match {}",
+                s.min_distance_m.map_or("-".into(), |d| format!("{d:.1} m")),
+                s.battery_min.map_or("-".into(), |b| format!("{:.0}%", 100.0 * b)),
+                s.below_reserve,
+                s.crashes,
+                s.errors,
+                s.failsafes,
+                s.median_trajectory_match.map_or("-".into(), |m| format!("{:.0}%", 100.0 * m))
             );
             for f in &output.files {
                 println!("wrote {}", f.display());

@@ -21,18 +21,30 @@ const FAMILY_COLORS: [RGBColor; 6] = [
 ];
 
 /// Draw `history` over the farm of `world` into the PNG `path`, `size_px` square.
-pub fn draw_map(
+pub fn draw_map(path: &Path, world: &WorldConfig, history: &MapHistory, title: &str, size_px: u32) -> Result<()> {
+    draw_maps(path, world, std::slice::from_ref(history), title, size_px)
+}
+
+/// Draw every run of a campaign over the farm of `world` into the PNG `path`.
+pub fn draw_campaign_map(
     path: &Path,
     world: &WorldConfig,
-    history: &MapHistory,
+    histories: &[MapHistory],
     title: &str,
     size_px: u32,
 ) -> Result<()> {
+    draw_maps(path, world, histories, title, size_px)
+}
+
+fn draw_maps(path: &Path, world: &WorldConfig, histories: &[MapHistory], title: &str, size_px: u32) -> Result<()> {
     plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
         .map_err(|_| anyhow!("cannot load the plot font"))?;
     // Extent: everything drawn, plus a margin, square.
-    let mut points: Vec<(f32, f32)> = history.drone.iter().map(|p| (p.x, p.y)).collect();
-    points.extend(history.elephants.iter().flat_map(|(_, t)| t.iter().map(|p| (p.x, p.y))));
+    let mut points: Vec<(f32, f32)> =
+        histories.iter().flat_map(|h| h.drone.iter().map(|p| (p.x, p.y))).collect();
+    points.extend(
+        histories.iter().flat_map(|h| h.elephants.iter().flat_map(|(_, t)| t.iter().map(|p| (p.x, p.y)))),
+    );
     points.push((world.home_m[0], world.home_m[1]));
     points.push((0.0, 0.0));
     match &world.protected_area {
@@ -89,25 +101,32 @@ pub fn draw_map(
         .label("protected area")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN.stroke_width(2)));
 
-    for (id, (family, track)) in history.elephants.iter().enumerate() {
-        let color = FAMILY_COLORS[family % FAMILY_COLORS.len()];
-        let series = chart
-            .draw_series(LineSeries::new(track.iter().map(|p| (p.x, p.y)), color.stroke_width(1)))
-            .context("drawing an elephant track")?;
-        if id == 0 {
-            series
-                .label("elephants")
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
-        }
-        if let Some(last) = track.last() {
-            chart.draw_series(std::iter::once(Circle::new((last.x, last.y), 3, color.filled())))?;
+    // One run: solid lines; many: faint ones, so density shows.
+    let alpha = if histories.len() > 1 { 0.35 } else { 1.0 };
+    for (run, history) in histories.iter().enumerate() {
+        for (id, (family, track)) in history.elephants.iter().enumerate() {
+            let color = FAMILY_COLORS[family % FAMILY_COLORS.len()];
+            let series = chart
+                .draw_series(LineSeries::new(track.iter().map(|p| (p.x, p.y)), color.mix(alpha).stroke_width(1)))
+                .context("drawing an elephant track")?;
+            if id == 0 && run == 0 {
+                series
+                    .label("elephants")
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+            }
+            if let Some(last) = track.last().filter(|_| histories.len() == 1) {
+                chart.draw_series(std::iter::once(Circle::new((last.x, last.y), 3, color.filled())))?;
+            }
         }
     }
-    chart
-        .draw_series(LineSeries::new(history.drone.iter().map(|p| (p.x, p.y)), BLUE.stroke_width(2)))
-        .context("drawing the drone track")?
-        .label("drone")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+    for (run, history) in histories.iter().enumerate() {
+        let series = chart
+            .draw_series(LineSeries::new(history.drone.iter().map(|p| (p.x, p.y)), BLUE.mix(alpha).stroke_width(2)))
+            .context("drawing the drone track")?;
+        if run == 0 {
+            series.label("drone").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+        }
+    }
     chart
         .draw_series(std::iter::once(TriangleMarker::new((0.0, 0.0), 8, RED.filled())))?
         .label("ground base")
@@ -127,6 +146,39 @@ pub fn draw_map(
         .label_font(("sans-serif", 15))
         .draw()
         .context("drawing the legend")?;
+    root.present().with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// A histogram of `values` (20 bins over their range) titled `title`, into the PNG `path`.
+pub fn draw_histogram(path: &Path, title: &str, values: &[f64]) -> Result<()> {
+    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+        .map_err(|_| anyhow!("cannot load the plot font"))?;
+    const BINS: usize = 20;
+    let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let (lo, hi) = if lo.is_finite() { (lo, if hi > lo { hi } else { lo + 1.0 }) } else { (0.0, 1.0) };
+    let width = (hi - lo) / BINS as f64;
+    let mut counts = [0u32; BINS];
+    for v in values {
+        counts[(((v - lo) / width) as usize).min(BINS - 1)] += 1;
+    }
+    let top = counts.iter().copied().max().unwrap_or(0).max(1);
+    let root = BitMapBackend::new(path, (800, 500)).into_drawing_area();
+    root.fill(&WHITE).context("drawing the histogram")?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{title}, {} runs", values.len()), ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(lo..hi, 0u32..top + 1)
+        .context("drawing the histogram axes")?;
+    chart.configure_mesh().y_desc("runs").draw().context("drawing the histogram grid")?;
+    chart
+        .draw_series(counts.iter().enumerate().map(|(i, &c)| {
+            let x0 = lo + i as f64 * width;
+            Rectangle::new([(x0, 0), (x0 + width, c)], BLUE.mix(0.6).filled())
+        }))
+        .context("drawing the histogram bars")?;
     root.present().with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }

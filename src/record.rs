@@ -5,6 +5,9 @@ use std::io::{BufWriter, Write};
 
 use bevy::prelude::*;
 use ehc_core::prelude::*;
+use ehc_core::world::WorldConfig;
+use ehc_mission::herd_mission::HerdMissionConfig;
+use ehc_mission::{GroundBase, MissionState, Sortie};
 use ehc_sim::{GroundTruth, SimSystems};
 use serde::Serialize;
 
@@ -27,6 +30,52 @@ pub struct Outcome {
     pub max_altitude_m: f32,
     /// Mean distance from the drone to the elephants at the end, metres.
     pub final_mean_drone_elephant_distance_m: Option<f32>,
+    /// The mission declared the herd expelled and, at that moment, every elephant of the target's
+    /// family truly was at least the margin (less [`EXPEL_TOLERANCE_M`]) beyond the boundary.
+    pub expelled: bool,
+    /// When the mission declared the herd expelled, simulated seconds.
+    pub expelled_at_s: Option<f64>,
+    /// From the first intrusion the ground base raised to the expulsion, seconds.
+    pub time_to_expel_s: Option<f64>,
+    /// The smallest distance beyond the boundary of the target family's members when the
+    /// mission declared them expelled, metres (truth).
+    pub expelled_min_outside_m: Option<f32>,
+    /// Seconds spent in the Herd state.
+    pub herding_s: f64,
+    /// Share of herding time within [`TRAJECTORY_MATCH_M`] of the ideal stand-off point
+    /// computed from ground truth (the paper's trajectory match), 0..1.
+    pub trajectory_match: Option<f32>,
+    /// Mean horizontal distance from the ideal stand-off point while herding, metres.
+    pub mean_standoff_error_m: Option<f32>,
+    /// The battery charge the mission must keep for landing (`mission.failsafe.battery_reserve`).
+    pub battery_reserve: f32,
+    /// A hard touchdown (vertical speed over [`CRASH_VERTICAL_M_S`]) or a tilt over
+    /// [`CRASH_TILT_DEG`].
+    pub crashed: bool,
+    /// Failsafes the mission triggered, in order.
+    pub failsafes: Vec<String>,
+    /// The mission's state at the end.
+    pub final_state: String,
+}
+
+/// The ideal stand-off point is matched when the drone is this close to it, metres (the paper's
+/// criterion).
+pub const TRAJECTORY_MATCH_M: f32 = 1.0;
+/// Slack on the expulsion margin in the truth check, metres (the mission judges on GPS fixes and
+/// camera estimates a few metres off).
+pub const EXPEL_TOLERANCE_M: f32 = 20.0;
+/// Vertical speed at touchdown that counts as a crash, m/s (a hexacopter's landing gear takes
+/// about 2 m/s; PX4's land detector expects under 0.5 m/s).
+pub const CRASH_VERTICAL_M_S: f32 = 3.0;
+/// Tilt that counts as a crash (loss of control), degrees.
+pub const CRASH_TILT_DEG: f32 = 70.0;
+
+/// Herding-time bookkeeping of the trajectory match.
+#[derive(Debug, Clone, Default)]
+struct HerdingTally {
+    steps: u64,
+    matched: u64,
+    error_sum_m: f64,
 }
 
 /// A mission event as recorded.
@@ -64,6 +113,7 @@ pub struct RunRecorder {
     pub write_error: Option<String>,
     /// Print events to stderr as they happen.
     pub echo_events: bool,
+    herding: HerdingTally,
 }
 
 /// Writes `trajectories.csv` rows.
@@ -147,11 +197,22 @@ impl Plugin for RunRecorderPlugin {
     }
 }
 
+/// What the herding mission is doing, for the outcome figures.
+#[derive(bevy::ecs::system::SystemParam)]
+struct MissionView<'w> {
+    state: Option<Res<'w, State<MissionState>>>,
+    sortie: Option<Res<'w, Sortie>>,
+    config: Option<Res<'w, HerdMissionConfig>>,
+    world: Res<'w, WorldConfig>,
+    base: Option<Res<'w, GroundBase>>,
+}
+
 fn record_step(
     truth: Res<GroundTruth>,
     mut recorder: ResMut<RunRecorder>,
     mut events: MessageReader<MissionEvent>,
     step: Res<ControlStep>,
+    mission: MissionView,
 ) {
     let rec = &mut *recorder;
     for e in events.read() {
@@ -182,6 +243,12 @@ fn record_step(
         if truth.steps <= 1 { drone.battery.remaining } else { o.battery_min.min(drone.battery.remaining) };
     o.distance_flown_m = drone.distance_flown_m;
     o.max_altitude_m = o.max_altitude_m.max(drone.position_m.z);
+    let up = drone.attitude * Vec3::Z;
+    let near_ground = drone.position_m.z < 0.6;
+    if up.z < CRASH_TILT_DEG.to_radians().cos() || (near_ground && -drone.velocity_m_s.z > CRASH_VERTICAL_M_S) {
+        o.crashed = true;
+    }
+    record_mission(o, &mut rec.herding, &truth, &mission, dt);
 
     let steps_per_second = (1.0 / dt).round() as u64;
     if truth.steps % steps_per_second.max(1) == 0 {
@@ -201,5 +268,45 @@ fn record_step(
                 rec.trajectory = None;
             }
         }
+    }
+}
+
+/// The herding mission's outcome figures (nothing when the scripted mission flies).
+fn record_mission(o: &mut Outcome, tally: &mut HerdingTally, truth: &GroundTruth, m: &MissionView, dt: f64) {
+    let (Some(state), Some(sortie), Some(config)) = (&m.state, &m.sortie, &m.config) else { return };
+    let state = *state.get();
+    let h = &config.mission.herd;
+    let area = &m.world.protected_area;
+    o.final_state = state.name().into();
+    o.failsafes.clone_from(&sortie.failsafes);
+    o.battery_reserve = config.mission.failsafe.battery_reserve;
+    // The target's family, from its collar.
+    let family = sortie.target_tag.and_then(|tag| {
+        truth.elephants.iter().find(|e| ehc_sim::tags::tag_id_of_elephant(e.id) == tag).map(|e| e.family)
+    });
+    let members: Vec<Vec2> =
+        truth.elephants.iter().filter(|e| Some(e.family) == family).map(|e| e.position_m.truncate()).collect();
+    if state == MissionState::Herd && !members.is_empty() {
+        let centre = members.iter().copied().sum::<Vec2>() / members.len() as f32;
+        let ideal = ehc_mission::herding::standoff_point(area, centre, h.standoff_m);
+        let error = ideal.distance(truth.drone.position_m.truncate());
+        tally.steps += 1;
+        tally.matched += u64::from(error <= TRAJECTORY_MATCH_M);
+        tally.error_sum_m += f64::from(error);
+        o.herding_s += dt;
+        o.trajectory_match = Some(tally.matched as f32 / tally.steps as f32);
+        o.mean_standoff_error_m = Some((tally.error_sum_m / tally.steps as f64) as f32);
+    }
+    if let Some(at) = sortie.expelled_at_s
+        && o.expelled_at_s.is_none()
+    {
+        let outside = members.iter().map(|p| area.signed_distance(*p)).fold(f32::INFINITY, f32::min);
+        o.expelled_at_s = Some(at);
+        o.expelled_min_outside_m = outside.is_finite().then_some(outside);
+        o.expelled = outside >= h.expel_margin_m - EXPEL_TOLERANCE_M;
+        let entered = m.base.as_ref().and_then(|b| {
+            b.events.iter().find(|e| e.kind == ehc_core::messages::IntrusionKind::Entered).map(|e| e.stamp_s)
+        });
+        o.time_to_expel_s = entered.map(|t| at - t);
     }
 }

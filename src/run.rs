@@ -167,6 +167,8 @@ pub struct RunOptions {
 pub struct RunOutput {
     /// The report (also written to `report.json`).
     pub report: RunReport,
+    /// The decimated tracks of the map plot.
+    pub history: crate::record::MapHistory,
     /// Files written.
     pub files: Vec<PathBuf>,
 }
@@ -265,7 +267,8 @@ pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutpu
             files.push(path);
         }
     }
-    Ok(RunOutput { report, files })
+    let history = sim.app.world().resource::<RunRecorder>().history.clone();
+    Ok(RunOutput { report, history, files })
 }
 
 /// Peak resident memory of this process, bytes (Linux `VmHWM`), if known.

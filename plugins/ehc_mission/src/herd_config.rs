@@ -155,6 +155,8 @@ impl NoFlyZone {
 pub struct FailsafeConfig {
     /// Charge that must be left on landing after the flight home, 0..1 (PX4 BAT_LOW_THR = 0.15).
     pub battery_reserve: f32,
+    /// Under this charge the drone lands where it is, 0..1 (PX4 BAT_CRIT_THR = 0.07).
+    pub battery_critical: f32,
     /// Extra time allowed on the way home (wind, approach), seconds.
     pub return_margin_s: f32,
     /// Pack capacity to assume before the consumed charge says otherwise, mAh.
@@ -178,6 +180,7 @@ impl Default for FailsafeConfig {
     fn default() -> Self {
         Self {
             battery_reserve: 0.15,
+            battery_critical: 0.07,
             return_margin_s: 60.0,
             battery_capacity_mah: 12000.0,
             max_distance_from_home_m: 2500.0,
@@ -193,6 +196,10 @@ impl Default for FailsafeConfig {
 impl Validate for FailsafeConfig {
     fn validate(&self, v: &mut Validator) {
         v.range("battery_reserve", self.battery_reserve.into(), 0.0, 0.9);
+        v.range("battery_critical", self.battery_critical.into(), 0.0, 0.5);
+        if self.battery_critical >= self.battery_reserve {
+            v.fail("battery_critical", "must be below battery_reserve");
+        }
         v.range("return_margin_s", self.return_margin_s.into(), 0.0, 3600.0);
         v.range("battery_capacity_mah", self.battery_capacity_mah.into(), 100.0, 1.0e6);
         v.range("max_distance_from_home_m", self.max_distance_from_home_m.into(), 10.0, 1.0e5);

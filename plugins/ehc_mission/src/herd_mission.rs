@@ -27,7 +27,9 @@
 //!   `expel_margin_m` beyond the boundary and moving away (tag fix while fresh; the visual
 //!   estimate once the collar sleeps: "tag stale → stay on the visual target").
 //! * **Failsafes** (checked in Takeoff, Transit, Acquire and Herd): battery reserve → Return;
-//!   geofence → hold, then Return; no vehicle state for `fc_link_timeout_s` → LinkLost.
+//!   geofence → hold, then Return; no vehicle state for `fc_link_timeout_s` → LinkLost; and in
+//!   any airborne state a battery under `battery_critical` → Land where the drone is (PX4's
+//!   BAT_CRIT_THR action).
 use bevy::prelude::*;
 use ehc_core::prelude::*;
 use ehc_pid::{ServoCommand, ServoGoal, ServoSystems, ServoTarget};
@@ -145,6 +147,8 @@ pub struct Sortie {
     pub current_a: f32,
     /// Failsafes that fired, by kind, in order.
     pub failsafes: Vec<String>,
+    /// Where to land (`None`: home).
+    pub land_at: Option<Vec2>,
     /// The latest vehicle state.
     pub vehicle: Option<VehicleState>,
     /// Tags' estimates.
@@ -251,12 +255,13 @@ fn target_ground(sortie: &Sortie, c: &MissionConfig, now: f64) -> Option<Vec2> {
         .or_else(|| sortie.dispatch_position_m.map(|p| p.truncate()))
 }
 
-/// Ground points of the confirmed elephant tracks measured (by detection or flow) in `tracks`.
+/// Ground points of the confirmed elephant tracks in `tracks` that are current (see
+/// `ehc_pid::servo::is_current`).
 fn track_points(tracks: &Tracks, camera: &CameraGeometry, state: &VehicleState, height: f32) -> Vec<(u64, Vec2)> {
     tracks
         .tracks
         .iter()
-        .filter(|t| t.confirmed && t.class_id == ELEPHANT_CLASS && t.source != BoxSource::Prediction)
+        .filter(|t| t.confirmed && t.class_id == ELEPHANT_CLASS && ehc_pid::servo::is_current(t))
         .filter_map(|t| {
             let centre = Vec2::new(t.bbox.x_min + t.bbox.x_max, t.bbox.y_min + t.bbox.y_max) * 0.5;
             camera.intersect_height(centre, state.position_m, state.attitude, height).map(|p| (t.id, p.truncate()))
@@ -311,6 +316,18 @@ fn advance(
     if s == MissionState::LinkLost && silent_s < 0.5 {
         t.go(sortie, MissionState::Return, "fc_link_restored", "vehicle state is back".into());
     }
+    // A critically low battery lands where the drone is, whatever it was doing.
+    let airborne_state = !matches!(s, MissionState::Idle | MissionState::LinkLost | MissionState::Land);
+    if airborne_state && vs.battery.remaining < f.battery_critical {
+        sortie.failsafes.push("land_critical_battery".into());
+        sortie.land_at = Some(vs.position_m.truncate());
+        t.go(
+            sortie,
+            MissionState::Land,
+            "land_critical_battery",
+            format!("{:.0}% left, under the critical {:.0}%: landing here", vs.battery.remaining * 100.0, f.battery_critical * 100.0),
+        );
+    }
     // Battery and geofence.
     if s.guarded() {
         let left = charge_left_after_return(f, &vs.battery, sortie.current_a, vs.position_m, home, c.cruise_speed_m_s, c.landing_speed_m_s);
@@ -343,6 +360,7 @@ fn advance(
                     .find(|herd| herd.tags.contains(&r.tag_id))
                     .map_or_else(|| vec![r.tag_id], |herd| herd.tags.clone());
                 sortie.dispatch_position_m = Some(r.position_m);
+                sortie.land_at = None;
                 sortie.target_track = None;
                 sortie.herd = None;
                 sortie.expelled_at_s = None;
@@ -526,7 +544,7 @@ fn command(
         MissionState::Herd => herd_command(c, &sortie, &vs, area, servo.as_ref(), target),
         MissionState::Return if now < sortie.hold_until_s => VelocityCommand::HOLD,
         MissionState::Return => fly_to(c, &vs, home.extend(h.cruise_altitude_m), false, Facing::Travel),
-        MissionState::Land => fly_to(c, &vs, home.extend(0.0), true, Facing::Keep),
+        MissionState::Land => fly_to(c, &vs, sortie.land_at.unwrap_or(home).extend(0.0), true, Facing::Keep),
     };
     velocity_out.write(cmd);
 }

@@ -208,6 +208,16 @@ impl VisualServo {
     }
 }
 
+/// Frames a track may coast on prediction alone and still count as the target's position (half
+/// a second at 30 fps: an elephant briefly hidden behind another).
+pub const MAX_PREDICTED_FRAMES: u32 = 15;
+
+/// Whether `track`'s box says where its object is now: measured this frame (detection or flow),
+/// or predicted for at most [`MAX_PREDICTED_FRAMES`] since its last detection.
+pub fn is_current(track: &Track) -> bool {
+    track.source != BoxSource::Prediction || track.frames_since_detection <= MAX_PREDICTED_FRAMES
+}
+
 fn wrap(a: f32) -> f32 {
     (a + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI
 }
@@ -261,7 +271,7 @@ fn run_servo(
     let mut seen = 0;
     let errors = latest.as_ref().and_then(|frame| {
         let boxes: Vec<PixelBox> =
-            frame.tracks.iter().filter(|t| goal.track_ids.contains(&t.id) && t.source != BoxSource::Prediction).map(|t| t.bbox).collect();
+            frame.tracks.iter().filter(|t| goal.track_ids.contains(&t.id) && is_current(t)).map(|t| t.bbox).collect();
         seen = boxes.len();
         servo.errors(&boxes, &camera, state)
     });

@@ -26,6 +26,9 @@ use crate::config::DroneConfig;
 /// The velocity integrator only runs when the error is below this, m/s.
 const INTEGRATE_BELOW_M_S: f32 = 1.0;
 
+/// Time constant with which the velocity integral decays while the error is large, seconds.
+const INTEGRAL_BLEED_S: f32 = 2.0;
+
 /// Standard gravity, m/s².
 pub const GRAVITY_M_S2: f32 = 9.80665;
 
@@ -99,8 +102,13 @@ impl InnerLoop {
         let integral_limit = a_horizontal_max / c.velocity_integral_gain.max(1e-3) * 0.5;
         // Conditional integration (anti-windup): only near the setpoint, so a velocity step does
         // not wind the integrator up and overshoot; far from it the P term dominates anyway.
+        // Far from it the integral bleeds off (time constant INTEGRAL_BLEED_S): a frozen integral
+        // could otherwise balance the P term of a large error and park the drone short of its
+        // setpoint (wound up against a headwind, then asked to go the other way).
         if error.length() < INTEGRATE_BELOW_M_S {
             self.integral = (self.integral + error * dt_s).clamp_length_max(integral_limit);
+        } else {
+            self.integral *= (-dt_s / INTEGRAL_BLEED_S).exp();
         }
         let drag = velocity * velocity.length() * self.drag_coefficient() / c.mass_kg;
         let mut accel = error / c.velocity_time_constant_s + self.integral * c.velocity_integral_gain + drag;
