@@ -403,7 +403,8 @@ mod tests {
         assert!((lo - 0.7639).abs() < 1e-3 && (hi - 0.9911).abs() < 1e-3, "{lo} {hi}");
         assert_eq!(wilson_95(0, 0), [0.0, 1.0]);
         let [lo, hi] = wilson_95(10, 10);
-        assert!(hi == 1.0 && lo > 0.69 && lo < 0.73, "{lo}");
+        // All successes: the lower bound is n / (n + z²).
+        assert!((hi - 1.0).abs() < 1e-9 && (lo - 10.0 / (10.0 + 1.959_964f64.powi(2))).abs() < 1e-6, "{lo} {hi}");
     }
 
     #[test]

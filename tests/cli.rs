@@ -29,22 +29,22 @@ fn assert_clean_failure(o: &Output, must_mention: &[&str]) {
 fn sim_writes_report_trajectories_and_map() {
     let dir = common::temp_dir("cli-run");
     let out = dir.join("out");
-    let o = ehc(&["sim", "--seed", "3", "--duration", "60", "--out", out.to_str().unwrap()]);
+    let o = ehc(&["sim", "--seed", "3", "--duration", "90", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["scenario"], "default");
     assert_eq!(report["seed"], 3);
-    assert!((report["sim_seconds"].as_f64().unwrap() - 60.0).abs() < 0.05);
+    assert!((report["sim_seconds"].as_f64().unwrap() - 90.0).abs() < 0.05);
     assert!(report["real_time_factor"].as_f64().unwrap() > 1.0);
     let csv = std::fs::read_to_string(out.join("trajectories.csv")).unwrap();
     assert!(csv.starts_with(ehc::record::TRAJECTORY_HEADER));
-    // 60 s at 10 rows/s, for the drone and six elephants.
-    assert_eq!(csv.lines().count(), 1 + 600 * 7);
+    // 90 s at 10 rows/s, for the drone and six elephants.
+    assert_eq!(csv.lines().count(), 1 + 900 * 7);
     let png = std::fs::read(out.join("map.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
     // The mission's events are printed as they happen.
-    assert!(stderr(&o).contains("waypoint_reached"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("dispatch: Idle → Takeoff"), "{}", stderr(&o));
 }
 
 #[test]
@@ -191,4 +191,24 @@ fn mot15_detections_only_results_are_unchanged() {
         let digest: String = Sha256::digest(text.as_bytes()).iter().map(|b| format!("{b:02x}")).collect();
         assert_eq!(digest, expected, "{name}: results differ from the evaluated build");
     }
+}
+
+#[test]
+fn campaign_writes_a_summary_and_plots() {
+    let dir = common::temp_dir("cli-campaign");
+    let out = dir.join("campaign");
+    let o = ehc(&["campaign", "--runs", "2", "--seed", "40", "--jobs", "2", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("2 runs from seed 40"), "{stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["runs"], 2);
+    assert_eq!(summary["per_run"][1]["draw"]["seed"], 41);
+    for f in ["map.png", "time_to_expel.png", "min_distance.png", "trajectory_match.png"] {
+        assert_eq!(&std::fs::read(out.join(f)).unwrap()[1..4], b"PNG", "{f}");
+    }
+    // Zero runs is a clear error.
+    let o = ehc(&["campaign", "--runs", "0", "--out", out.to_str().unwrap()]);
+    assert_clean_failure(&o, &["--runs"]);
 }

@@ -25,7 +25,8 @@
 //!   the drone around the herd onto the protected area's side, the herd's estimated velocity is
 //!   fed forward, and the bee sound is on. Expelled when every tagged elephant of the herd is
 //!   `expel_margin_m` beyond the boundary and moving away (tag fix while fresh; the visual
-//!   estimate once the collar sleeps: "tag stale → stay on the visual target").
+//!   estimate once the collar sleeps: "tag stale → stay on the visual target"), and so is the
+//!   rearmost elephant the camera sees (collars are on matriarchs; the family trails behind).
 //! * **Failsafes** (checked in Takeoff, Transit, Acquire and Herd): battery reserve → Return;
 //!   geofence → hold, then Return; no vehicle state for `fc_link_timeout_s` → LinkLost; and in
 //!   any airborne state a battery under `battery_critical` → Land where the drone is (PX4's
@@ -147,6 +148,8 @@ pub struct Sortie {
     pub current_a: f32,
     /// Failsafes that fired, by kind, in order.
     pub failsafes: Vec<String>,
+    /// The herd's rearmost current track: its distance beyond the boundary (metres) and when.
+    pub herd_rear: Option<(f32, f64)>,
     /// Where to land (`None`: home).
     pub land_at: Option<Vec2>,
     /// The latest vehicle state.
@@ -363,6 +366,7 @@ fn advance(
                 sortie.land_at = None;
                 sortie.target_track = None;
                 sortie.herd = None;
+                sortie.herd_rear = None;
                 sortie.expelled_at_s = None;
                 t.go(sortie, MissionState::Takeoff, "dispatch", format!("tag {} is inside the protected area at {:.0?}", r.tag_id, r.position_m.truncate()));
             }
@@ -418,7 +422,12 @@ fn advance(
                     })
                 });
                 if let Some(centre) = centre {
-                    sortie.herd_tracks = points.iter().filter(|(_, p)| p.distance(centre) < h.herd_radius_m).map(|x| x.0).collect();
+                    let herd: Vec<&(u64, Vec2)> = points.iter().filter(|(_, p)| p.distance(centre) < h.herd_radius_m).collect();
+                    sortie.herd_tracks = herd.iter().map(|x| x.0).collect();
+                    let rear = herd.iter().map(|(_, p)| area.signed_distance(*p)).fold(f32::INFINITY, f32::min);
+                    if rear.is_finite() {
+                        sortie.herd_rear = Some((rear, now));
+                    }
                 }
             }
             // The herd as the servo saw it in its latest frame.
@@ -445,7 +454,9 @@ fn advance(
                 sortie.tag_stale_reported = true;
                 t.events.write(MissionEvent { stamp_s: now, kind: "tag_stale".into(), reason: "tag reports are stale: herding on the visual target".into() });
             }
-            let expelled = sortie.herd_tags.iter().all(|tag| {
+            // The herd's stragglers as seen must be out too, not only its collars.
+            let rear_out = sortie.herd_rear.is_none_or(|(rear, at)| now - at > 1.0 || rear >= h.expel_margin_m);
+            let expelled = rear_out && sortie.herd_tags.iter().all(|tag| {
                 let fresh = sortie.tags.iter().find(|e| e.tag_id == *tag).filter(|e| now - e.stamp_s <= f64::from(h.tag_stale_after_s));
                 let estimate = match fresh {
                     Some(e) => Some((e.predict(now, h.max_prediction_s), e.velocity_m_s.truncate())),

@@ -289,3 +289,143 @@ fn run_servo(
         forward_m_s: forward,
     });
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config() -> ServoConfig {
+        let g = |kp, ki, limit| PidGains {
+            kp,
+            ki,
+            kd: 0.1,
+            derivative_filter_s: 0.3,
+            integral_limit: 1.0,
+            output_limit: limit,
+            rate_limit_per_s: 4.0,
+        };
+        ServoConfig {
+            yaw: g(1.5, 0.0, 1.2),
+            lateral: g(0.4, 0.0, 4.0),
+            forward: g(0.6, 0.05, 6.0),
+            target_height_m: 1.3,
+            target_area_m2: 6.0,
+            area_weight: 0.2,
+            hold_last_s: 0.5,
+        }
+    }
+
+    fn camera() -> CameraGeometry {
+        CameraGeometry::new(1280, 720, 75.0, -45.0, 0.0)
+    }
+
+    /// A vehicle at `p` with compass heading `heading` (level).
+    fn vehicle(p: Vec3, heading: f32) -> VehicleState {
+        VehicleState {
+            stamp_s: 0.0,
+            position_m: p,
+            velocity_m_s: Vec3::ZERO,
+            attitude: Quat::from_rotation_z(std::f32::consts::FRAC_PI_2 - heading),
+            heading_rad: heading,
+            battery: Default::default(),
+            armed: true,
+            landed: false,
+        }
+    }
+
+    /// The box an elephant-sized target at `target` makes: centred on its projection, with the
+    /// area the servo's target model gives at that slant range.
+    fn box_of(c: &ServoConfig, cam: &CameraGeometry, v: &VehicleState, target: Vec3) -> PixelBox {
+        let centre = cam.project(target, v.position_m, v.attitude).unwrap();
+        let slant = target.distance(cam.centre_world(v.position_m, v.attitude));
+        let side = (c.target_area_m2).sqrt() * cam.focal_px / slant;
+        PixelBox { x_min: centre.x - side / 2.0, y_min: centre.y - side / 2.0, x_max: centre.x + side / 2.0, y_max: centre.y + side / 2.0 }
+    }
+
+    #[test]
+    fn errors_recover_bearing_and_range_from_the_box() {
+        let c = config();
+        let servo = VisualServo::new(c.clone());
+        let cam = camera();
+        let v = vehicle(Vec3::new(0.0, 0.0, 20.0), 0.0);
+        // 25 m north, 4 m east of the drone: bearing atan(4/25) right, range 25.3 m.
+        let target = Vec3::new(4.0, 25.0, 1.3);
+        let e = servo.errors(&[box_of(&c, &cam, &v, target)], &cam, &v).unwrap();
+        assert!((e.bearing_rad - (4.0f32).atan2(25.0)).abs() < 1e-3, "{e:?}");
+        assert!((e.range_from_row_m - 4.0f32.hypot(25.0)).abs() < 0.05, "{e:?}");
+        assert!((e.range_from_area_m - 4.0f32.hypot(25.0)).abs() < 0.2, "{e:?}");
+        assert!((e.target_m - target).length() < 0.05, "{e:?}");
+        // A herd: the centroid of its boxes.
+        let other = Vec3::new(-4.0, 25.0, 1.3);
+        let e = servo
+            .errors(&[box_of(&c, &cam, &v, target), box_of(&c, &cam, &v, other)], &cam, &v)
+            .unwrap();
+        assert!(e.bearing_rad.abs() < 0.01 && (e.target_m.x).abs() < 0.1, "{e:?}");
+        // Nothing to see, or a ray that never comes down: no errors.
+        assert!(servo.errors(&[], &cam, &v).is_none());
+        let up = PixelBox { x_min: 600.0, y_min: 0.0, x_max: 680.0, y_max: 2.0 };
+        let level = CameraGeometry::new(1280, 720, 75.0, 10.0, 0.0);
+        assert!(servo.errors(&[up], &level, &v).is_none());
+    }
+
+    /// The closed loop on an ideal point-mass drone that flies its commands: from 30° off the
+    /// nose and 12 m beyond the stand-off, the servo centres the target at the stand-off range,
+    /// overshooting it by less than 1.5 m.
+    #[test]
+    fn the_loops_centre_the_target_at_the_standoff() {
+        let c = config();
+        let cam = camera();
+        let mut servo = VisualServo::new(c.clone());
+        let target = Vec3::new(0.0, 0.0, 1.3);
+        let start = Vec2::from_angle(-2.0) * 30.0;
+        let mut p = Vec3::new(start.x, start.y, 20.0);
+        let mut heading = (target - p).truncate();
+        let mut heading_rad = heading.x.atan2(heading.y) + 30f32.to_radians();
+        let dt = 1.0 / 30.0;
+        let mut min_range = f32::INFINITY;
+        for k in 0..30 * 30 {
+            let v = vehicle(p, heading_rad);
+            let e = servo.errors(&[box_of(&c, &cam, &v, target)], &cam, &v);
+            let (yaw, right, forward) = servo.step(f64::from(k as f32 * dt), e, 18.0);
+            let fwd = Vec2::new(heading_rad.sin(), heading_rad.cos());
+            let rgt = Vec2::new(heading_rad.cos(), -heading_rad.sin());
+            let d = fwd * forward + rgt * right;
+            p += Vec3::new(d.x, d.y, 0.0) * dt;
+            heading_rad += yaw * dt;
+            heading = (target - p).truncate();
+            if k > 30 * 5 {
+                min_range = min_range.min(heading.length());
+            }
+        }
+        let v = vehicle(p, heading_rad);
+        let e = servo.errors(&[box_of(&c, &cam, &v, target)], &cam, &v).unwrap();
+        assert!(e.bearing_rad.abs() < 0.02, "{e:?}");
+        assert!((e.range_m - 18.0).abs() < 0.3, "{e:?}");
+        assert!(min_range > 16.5, "overshoot to {min_range} m");
+    }
+
+    #[test]
+    fn a_lost_target_is_held_briefly_then_the_loops_coast() {
+        let c = config();
+        let mut servo = VisualServo::new(c.clone());
+        let cam = camera();
+        let v = vehicle(Vec3::new(0.0, 0.0, 20.0), 0.0);
+        let e = servo.errors(&[box_of(&c, &cam, &v, Vec3::new(10.0, 40.0, 1.3))], &cam, &v);
+        let mut last = (0.0, 0.0, 0.0);
+        for k in 0..30 {
+            last = servo.step(f64::from(k) / 30.0, e, 18.0);
+        }
+        assert!(last.0 > 0.1 && last.2 > 0.5, "turning right and closing in: {last:?}");
+        // Lost: within hold_last_s the loops go on acting on the last sighting (tracks arrive
+        // with detector runs, not every step) ...
+        let held = servo.step(1.0 + 0.2, None, 18.0);
+        assert!(held.0 >= last.0 - 0.05 && held.2 >= last.2 - 0.05, "{held:?} vs {last:?}");
+        // ... then they decay toward zero, never jump, and stay finite.
+        let mut out = held;
+        for k in 0..60 {
+            out = servo.step(1.5 + f64::from(k) / 30.0, None, 18.0);
+            assert!(out.0.is_finite() && out.1.is_finite() && out.2.is_finite());
+        }
+        assert!(out.0.abs() < 0.05 && out.2.abs() < 0.1, "{out:?}");
+    }
+}

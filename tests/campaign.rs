@@ -1,0 +1,53 @@
+//! `ehc campaign`: the randomization, and a CI-sized campaign of the default scenario that must
+//! expel at least 95% of its intrusions within the safety bounds.
+mod common;
+
+use ehc::campaign::{CampaignOptions, randomized, run_campaign};
+use ehc::config::load_scenario;
+
+#[test]
+fn runs_are_drawn_from_the_campaign_ranges_and_repeat_for_a_seed() {
+    let cfg = load_scenario(None).unwrap();
+    let c = &cfg.campaign;
+    let mut sizes = std::collections::BTreeSet::new();
+    for i in 0..200 {
+        let (run, draw) = randomized(&cfg, 7, i);
+        assert_eq!(run.core.seed, 7 + i);
+        assert_eq!(run.sim.herds.len(), 1);
+        let h = &run.sim.herds[0];
+        assert!((c.herd_size[0]..=c.herd_size[1]).contains(&h.size));
+        sizes.insert(h.size);
+        let d = Vec2::from_array(h.center_m).distance(cfg.world.protected_area.centroid());
+        assert!(d >= c.entry_distance_m[0] - 0.01 && d <= c.entry_distance_m[1] + 0.01, "{d}");
+        let wind = Vec2::new(run.sim.wind.steady_m_s[0], run.sim.wind.steady_m_s[1]).length();
+        assert!(wind <= c.wind_speed_m_s[1] + 1e-3);
+        assert!((c.radio_base_loss[0]..=c.radio_base_loss[1]).contains(&run.sim.radio.base_loss));
+        assert_eq!(randomized(&cfg, 7, i).1, draw, "the same seed draws the same run");
+    }
+    assert_eq!(sizes.len(), 12, "every herd size 1-12 is drawn: {sizes:?}");
+}
+
+use bevy::math::Vec2;
+
+#[test]
+fn a_ci_sized_campaign_expels_95_percent_safely() {
+    let cfg = load_scenario(None).unwrap();
+    let dir = common::temp_dir("campaign");
+    let options = CampaignOptions { runs: 20, seed: 100, jobs: 2, out_dir: Some(dir.clone()), progress: false };
+    let out = run_campaign(&cfg, &options).unwrap();
+    let s = &out.summary;
+    assert_eq!((s.runs, s.errors), (20, 0), "{s:#?}");
+    assert!(s.success_rate >= 0.95, "{} of 20 expelled: {:#?}", s.expelled, s.per_run);
+    assert!(s.min_distance_m.unwrap() >= 10.0, "{s:#?}");
+    assert_eq!(s.crashes, 0);
+    assert_eq!(s.below_reserve, 0, "battery under the reserve: {s:#?}");
+    assert!(s.success_rate_95[0] <= s.success_rate && s.success_rate <= s.success_rate_95[1]);
+    assert!(s.median_time_to_expel_s.unwrap() <= s.p90_time_to_expel_s.unwrap());
+    for f in ["summary.json", "time_to_expel.png", "min_distance.png", "trajectory_match.png", "map.png"] {
+        let bytes = std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert!(bytes.len() > 100, "{f}");
+    }
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(json["runs"], 20);
+    assert_eq!(json["per_run"].as_array().unwrap().len(), 20);
+}
