@@ -153,6 +153,8 @@ pub struct RunSummary {
     pub failsafes: Vec<String>,
     /// Trajectory match, 0..1.
     pub trajectory_match: Option<f32>,
+    /// Mean distance from the ideal stand-off point while herding, metres.
+    pub mean_standoff_error_m: Option<f32>,
     /// Simulated seconds.
     pub sim_seconds: f64,
     /// Why it ended.
@@ -194,6 +196,8 @@ pub struct CampaignSummary {
     pub failsafes: std::collections::BTreeMap<String, usize>,
     /// Median trajectory match over runs that herded.
     pub median_trajectory_match: Option<f32>,
+    /// Median of the runs' mean distance from the ideal stand-off point, metres.
+    pub median_standoff_error_m: Option<f32>,
     /// Every run.
     pub per_run: Vec<RunSummary>,
 }
@@ -232,6 +236,7 @@ fn summarise_run(draw: RunDraw, report: Result<&RunReport, String>) -> RunSummar
             crashed: r.outcome.crashed,
             failsafes: r.outcome.failsafes.clone(),
             trajectory_match: r.outcome.trajectory_match,
+            mean_standoff_error_m: r.outcome.mean_standoff_error_m,
             sim_seconds: r.sim_seconds,
             ended_because: r.ended_because.clone(),
             error: None,
@@ -245,6 +250,7 @@ fn summarise_run(draw: RunDraw, report: Result<&RunReport, String>) -> RunSummar
             crashed: false,
             failsafes: Vec::new(),
             trajectory_match: None,
+            mean_standoff_error_m: None,
             sim_seconds: 0.0,
             ended_because: "error".into(),
             error: Some(e),
@@ -284,6 +290,11 @@ pub fn summarise(scenario: &str, seed: u64, reserve: f32, mut runs: Vec<RunSumma
         errors: runs.iter().filter(|r| r.error.is_some()).count(),
         failsafes,
         median_trajectory_match: quantile(&matches, 0.5).map(|v| v as f32),
+        median_standoff_error_m: quantile(
+            &runs.iter().filter_map(|r| r.mean_standoff_error_m.map(f64::from)).collect::<Vec<_>>(),
+            0.5,
+        )
+        .map(|v| v as f32),
         per_run: runs,
     }
 }

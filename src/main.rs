@@ -265,14 +265,15 @@ fn run(cli: Cli) -> Result<()> {
                 secs(s.p90_time_to_expel_s)
             );
             println!(
-                "min drone-elephant distance {}, lowest battery {}, below reserve {}, crashes {}, errors {}, failsafes {:?}, median trajectory match {}",
+                "min drone-elephant distance {}, lowest battery {}, below reserve {}, crashes {}, errors {}, failsafes {:?}, median trajectory match {} (mean stand-off error {})",
                 s.min_distance_m.map_or("-".into(), |d| format!("{d:.1} m")),
                 s.battery_min.map_or("-".into(), |b| format!("{:.0}%", 100.0 * b)),
                 s.below_reserve,
                 s.crashes,
                 s.errors,
                 s.failsafes,
-                s.median_trajectory_match.map_or("-".into(), |m| format!("{:.0}%", 100.0 * m))
+                s.median_trajectory_match.map_or("-".into(), |m| format!("{:.0}%", 100.0 * m)),
+                s.median_standoff_error_m.map_or("-".into(), |m| format!("{m:.2} m"))
             );
             for f in &output.files {
                 println!("wrote {}", f.display());

@@ -1,28 +1,34 @@
 //! # ehc_mission — what the drone does, and why
 //!
-//! The mission decides where the drone goes and when the bee sound is on. The full state machine
-//! of the paper (Idle → Takeoff → Transit → Acquire → Herd → Return → Land, with failsafes) comes
-//! with the mission issue; today this crate provides the piece it will build on: a **scripted
-//! waypoint mission** ([`waypoints`]) that flies a list of ENU waypoints (take off, transit, hold
-//! with or without the bee sound, land) through the same `VelocityCommand` interface the visual
-//! servo will use. It also holds the **ground base** ([`ground_base`]): the farm station's
-//! geofence that turns collar reports into intrusion events, an alert log and dispatch requests.
+//! The mission decides where the drone goes, what the camera and the bee sound do, and when to
+//! give up. Two missions share one guidance law ([`guidance`]):
+//! * the **herding mission** ([`herd_mission`]): the paper's state machine as Bevy `States`
+//!   (Idle → Takeoff → Transit → Acquire → Herd → Return → Land, plus LinkLost), dispatched by
+//!   the ground base, herding with the visual servo of `ehc_pid` on the geometry of [`herding`],
+//!   guarded by the failsafes of [`failsafe`] (battery reserve, geofence, link loss);
+//! * a **scripted waypoint mission** ([`waypoints`], `mode = "waypoints"`) for patrols and tests.
+//!
+//! It also holds the **ground base** ([`ground_base`]): the farm station's geofence that turns
+//! collar reports into intrusion events, an alert log and dispatch requests.
 //!
 //! # Reads
-//! `VehicleState`, `TagReport` (ground base).
+//! `VehicleState`, `TagReport`, `DispatchRequest`, `Tracks`, `ehc_pid::ServoCommand`, the
+//! `CameraGeometry` resource (herding); `TagReport` (ground base).
 //!
 //! # Writes
-//! `VelocityCommand`, `SoundCommand`, `MissionEvent` (`waypoint_reached`, `landed`,
-//! `mission_complete`), `IntrusionEvent`, `DispatchRequest`; resources [`ScriptedMission`],
+//! `VelocityCommand`, `SoundCommand`, `CameraCommand`, `MissionEvent` (every transition, with
+//! its reason; failsafes), `IntrusionEvent`, `DispatchRequest`; resources
+//! [`MissionState`] (Bevy state), [`Sortie`], `ehc_pid::ServoTarget`, [`ScriptedMission`],
 //! [`GroundBase`].
 //!
 //! # Runs in
-//! [`MissionSystems::Advance`] and [`GroundBaseSystems`] in `EhcPhase::Decide`,
-//! [`MissionSystems::Command`] in `EhcPhase::Control`.
+//! [`GroundBaseSystems`] then [`MissionSystems::Advance`] in `EhcPhase::Decide`;
+//! [`MissionSystems::Command`] in `EhcPhase::Control`, after `ehc_pid::ServoSystems::Compute`.
 //!
 //! # Configuration
-//! `[mission]` ([`MissionConfig`]): cruise speed, acceptance radius, gains and
-//! `[[mission.waypoints]]`; `[ground_base]` ([`GroundBaseConfig`]): geofence margins, herds.
+//! `[mission]` ([`MissionConfig`]): `mode`, guidance (cruise speed, gains), `[mission.herd]`
+//! ([`HerdConfig`]), `[mission.failsafe]` ([`FailsafeConfig`]), `[[mission.waypoints]]`;
+//! `[ground_base]` ([`GroundBaseConfig`]): geofence margins, herds.
 //!
 //! # Example
 //! ```

@@ -16,8 +16,11 @@
 //!
 //! World frame: ENU, metres (x east, y north, z up); rapier's gravity is set along −z.
 //!
+//! Failures can be injected at set times (`[sim.faults]`: the collars' radio, the camera, the
+//! link to the flight controller, whose autopilot then holds and lands in place).
+//!
 //! # Reads
-//! `VelocityCommand`, `SoundCommand` (in `Act`); resources [`SimConfigRes`],
+//! `VelocityCommand`, `SoundCommand` (in `Act`), `CameraCommand` (the camera's power); resources [`SimConfigRes`],
 //! `ehc_core::world::WorldConfig`, `ehc_core::SeededRng` (streams `sim.wind`,
 //! `sim.elephants.walk`, `sim.elephants.reaction`, `sim.elephants.spawn`, `sim.drone_gps`,
 //! `sim.tags`, `sim.radio`; with the camera `sim.camera`, `sim.camera.noise`,
@@ -26,7 +29,8 @@
 //! # Writes
 //! `VehicleState`, `NmeaSentence` (drone GPS), `RadioBytes` (collars, with [`SimTagsPlugin`]),
 //! `CameraFrame` and the `CameraTruth` message (with [`SimCameraPlugin`], RGB8 at
-//! `frame_rate_hz`; the truth feeds the simulated detector) in `Sense`; resources
+//! `frame_rate_hz`; the truth feeds the simulated detector; with `output = "truth"` the truth
+//! alone, from [`camera_truth`]) in `Sense`; the `CameraGeometry` resource; resources
 //! [`GroundTruth`] (every step, after physics) and [`LatestCameraTruth`] (every camera frame: each
 //! visible elephant's box and visible fraction); rapier bodies and forces.
 //!

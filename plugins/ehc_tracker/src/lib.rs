@@ -16,6 +16,10 @@
 //! is plain Rust ([`FlowTracker`]), usable without Bevy; see [`tracker`] for the step and
 //! [`box_flow`] / [`background`] for the fits.
 //!
+//! Simulated runs whose camera publishes its ground truth without pixels use
+//! [`SimulatedFlowPlugin`] ([`simulated`]) instead: the same `FlowMeasurements`, made from the
+//! camera's true poses and the truth boxes (`[tracker.simulated]`).
+//!
 //! # Reads
 //! - [`CameraFrame`](ehc_core::messages::CameraFrame) messages (RGB8, from a backend, `Sense`).
 //! - [`Tracks`](ehc_core::messages::Tracks) messages (from the association, `Associate`): the
