@@ -25,7 +25,8 @@ pub fn charge_left_after_return(
     descent_m_s: f32,
 ) -> f32 {
     let distance = position.truncate().distance(home);
-    let time_s = distance / cruise_m_s.max(0.1) + position.z.max(0.0) / descent_m_s.max(0.1) + config.return_margin_s;
+    let time_s =
+        distance / cruise_m_s.max(0.1) + position.z.max(0.0) / descent_m_s.max(0.1) + config.return_margin_s;
     let capacity_mah = if battery.consumed_mah > 50.0 && battery.remaining < 0.99 {
         battery.consumed_mah / (1.0 - battery.remaining)
     } else {
@@ -36,17 +37,31 @@ pub fn charge_left_after_return(
 }
 
 /// Which geofence rule `position` breaks, if any (`airborne`: the altitude floor applies).
-pub fn geofence_breach(config: &FailsafeConfig, position: Vec3, home: Vec2, airborne: bool) -> Option<(&'static str, String)> {
+pub fn geofence_breach(
+    config: &FailsafeConfig,
+    position: Vec3,
+    home: Vec2,
+    airborne: bool,
+) -> Option<(&'static str, String)> {
     let p = position.truncate();
     let d = p.distance(home);
     if d > config.max_distance_from_home_m {
-        return Some(("geofence_distance", format!("{d:.0} m from home, beyond {:.0} m", config.max_distance_from_home_m)));
+        return Some((
+            "geofence_distance",
+            format!("{d:.0} m from home, beyond {:.0} m", config.max_distance_from_home_m),
+        ));
     }
     if position.z > config.max_altitude_m {
-        return Some(("geofence_altitude", format!("{:.1} m high, above {:.0} m", position.z, config.max_altitude_m)));
+        return Some((
+            "geofence_altitude",
+            format!("{:.1} m high, above {:.0} m", position.z, config.max_altitude_m),
+        ));
     }
     if airborne && position.z < config.min_altitude_m {
-        return Some(("geofence_altitude", format!("{:.1} m high, below {:.0} m", position.z, config.min_altitude_m)));
+        return Some((
+            "geofence_altitude",
+            format!("{:.1} m high, below {:.0} m", position.z, config.min_altitude_m),
+        ));
     }
     config
         .no_fly_zones
@@ -66,25 +81,42 @@ mod tests {
         // 12 000 mAh pack half used; 1000 m home at 10 m/s, 20 m down at 1 m/s, 60 s margin:
         // 180 s at 36 A = 1.8 Ah = 15% of the pack.
         let b = BatteryState { voltage_v: 23.0, current_a: 36.0, remaining: 0.5, consumed_mah: 6000.0 };
-        let left = charge_left_after_return(&c, &b, 36.0, Vec3::new(1000.0, 0.0, 20.0), Vec2::ZERO, 10.0, 1.0);
+        let left =
+            charge_left_after_return(&c, &b, 36.0, Vec3::new(1000.0, 0.0, 20.0), Vec2::ZERO, 10.0, 1.0);
         assert!((left - 0.35).abs() < 1e-4, "{left}");
         // A worn pack (8 000 mAh really) with the same charge used is much emptier.
         let worn = BatteryState { remaining: 0.25, ..b };
-        let left = charge_left_after_return(&c, &worn, 36.0, Vec3::new(1000.0, 0.0, 20.0), Vec2::ZERO, 10.0, 1.0);
+        let left =
+            charge_left_after_return(&c, &worn, 36.0, Vec3::new(1000.0, 0.0, 20.0), Vec2::ZERO, 10.0, 1.0);
         assert!((left - (0.25 - 1.8 / 8.0)).abs() < 1e-4, "{left}");
     }
 
     #[test]
     fn geofence_rules() {
         let c = FailsafeConfig {
-            no_fly_zones: vec![NoFlyZone { name: "village".into(), vertices_m: vec![[100.0, 100.0], [200.0, 100.0], [200.0, 200.0], [100.0, 200.0]] }],
+            no_fly_zones: vec![NoFlyZone {
+                name: "village".into(),
+                vertices_m: vec![[100.0, 100.0], [200.0, 100.0], [200.0, 200.0], [100.0, 200.0]],
+            }],
             ..Default::default()
         };
         assert!(geofence_breach(&c, Vec3::new(0.0, 0.0, 20.0), Vec2::ZERO, true).is_none());
-        assert_eq!(geofence_breach(&c, Vec3::new(3000.0, 0.0, 20.0), Vec2::ZERO, true).unwrap().0, "geofence_distance");
-        assert_eq!(geofence_breach(&c, Vec3::new(0.0, 0.0, 80.0), Vec2::ZERO, true).unwrap().0, "geofence_altitude");
-        assert_eq!(geofence_breach(&c, Vec3::new(0.0, 0.0, 2.0), Vec2::ZERO, true).unwrap().0, "geofence_altitude");
+        assert_eq!(
+            geofence_breach(&c, Vec3::new(3000.0, 0.0, 20.0), Vec2::ZERO, true).unwrap().0,
+            "geofence_distance"
+        );
+        assert_eq!(
+            geofence_breach(&c, Vec3::new(0.0, 0.0, 80.0), Vec2::ZERO, true).unwrap().0,
+            "geofence_altitude"
+        );
+        assert_eq!(
+            geofence_breach(&c, Vec3::new(0.0, 0.0, 2.0), Vec2::ZERO, true).unwrap().0,
+            "geofence_altitude"
+        );
         assert!(geofence_breach(&c, Vec3::new(0.0, 0.0, 2.0), Vec2::ZERO, false).is_none(), "taking off");
-        assert_eq!(geofence_breach(&c, Vec3::new(150.0, 150.0, 20.0), Vec2::ZERO, true).unwrap().0, "geofence_no_fly");
+        assert_eq!(
+            geofence_breach(&c, Vec3::new(150.0, 150.0, 20.0), Vec2::ZERO, true).unwrap().0,
+            "geofence_no_fly"
+        );
     }
 }

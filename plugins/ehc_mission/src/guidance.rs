@@ -40,7 +40,13 @@ pub fn to_body(v: Vec2, heading: f32) -> (f32, f32) {
 
 /// The command that flies `state` toward `target` (ENU, z = height above ground); with `landing`
 /// the drone descends at the landing speed instead of holding the target's height.
-pub fn fly_to(c: &MissionConfig, state: &VehicleState, target: Vec3, landing: bool, facing: Facing) -> VelocityCommand {
+pub fn fly_to(
+    c: &MissionConfig,
+    state: &VehicleState,
+    target: Vec3,
+    landing: bool,
+    facing: Facing,
+) -> VelocityCommand {
     let d = target - state.position_m;
     let horizontal = Vec2::new(d.x, d.y);
     let dist = horizontal.length();

@@ -83,7 +83,10 @@ impl MissionState {
 
     /// States in which the failsafes are checked.
     fn guarded(self) -> bool {
-        matches!(self, MissionState::Takeoff | MissionState::Transit | MissionState::Acquire | MissionState::Herd)
+        matches!(
+            self,
+            MissionState::Takeoff | MissionState::Transit | MissionState::Acquire | MissionState::Herd
+        )
     }
 }
 
@@ -195,7 +198,10 @@ impl Plugin for HerdMissionPlugin {
             .insert_resource(HerdMissionConfig { mission: self.mission.clone(), herds: self.herds.clone() })
             .init_resource::<Sortie>()
             .init_resource::<ServoTarget>()
-            .configure_sets(FixedUpdate, MissionSystems::Advance.in_set(EhcPhase::Decide).after(GroundBaseSystems))
+            .configure_sets(
+                FixedUpdate,
+                MissionSystems::Advance.in_set(EhcPhase::Decide).after(GroundBaseSystems),
+            )
             .configure_sets(
                 FixedUpdate,
                 MissionSystems::Command.in_set(EhcPhase::Control).after(ServoSystems::Compute),
@@ -244,7 +250,12 @@ fn update_tags(sortie: &mut Sortie, reports: &mut MessageReader<TagReport>, filt
                     t.stamp_s = r.stamp_s;
                 }
             }
-            None => sortie.tags.push(TagEstimate { tag_id: r.tag_id, position_m: p, velocity_m_s: Vec3::ZERO, stamp_s: r.stamp_s }),
+            None => sortie.tags.push(TagEstimate {
+                tag_id: r.tag_id,
+                position_m: p,
+                velocity_m_s: Vec3::ZERO,
+                stamp_s: r.stamp_s,
+            }),
         }
     }
 }
@@ -260,14 +271,21 @@ fn target_ground(sortie: &Sortie, c: &MissionConfig, now: f64) -> Option<Vec2> {
 
 /// Ground points of the confirmed elephant tracks in `tracks` that are current (see
 /// `ehc_pid::servo::is_current`).
-fn track_points(tracks: &Tracks, camera: &CameraGeometry, state: &VehicleState, height: f32) -> Vec<(u64, Vec2)> {
+fn track_points(
+    tracks: &Tracks,
+    camera: &CameraGeometry,
+    state: &VehicleState,
+    height: f32,
+) -> Vec<(u64, Vec2)> {
     tracks
         .tracks
         .iter()
         .filter(|t| t.confirmed && t.class_id == ELEPHANT_CLASS && ehc_pid::servo::is_current(t))
         .filter_map(|t| {
             let centre = Vec2::new(t.bbox.x_min + t.bbox.x_max, t.bbox.y_min + t.bbox.y_max) * 0.5;
-            camera.intersect_height(centre, state.position_m, state.attitude, height).map(|p| (t.id, p.truncate()))
+            camera
+                .intersect_height(centre, state.position_m, state.attitude, height)
+                .map(|p| (t.id, p.truncate()))
         })
         .collect()
 }
@@ -314,7 +332,12 @@ fn advance(
     let silent_s = now - vs.stamp_s;
     if s != MissionState::Idle && s != MissionState::LinkLost && silent_s > f64::from(f.fc_link_timeout_s) {
         sortie.failsafes.push("fc_link_lost".into());
-        t.go(sortie, MissionState::LinkLost, "fc_link_lost", format!("no vehicle state for {silent_s:.1} s: the flight controller's failsafe flies"));
+        t.go(
+            sortie,
+            MissionState::LinkLost,
+            "fc_link_lost",
+            format!("no vehicle state for {silent_s:.1} s: the flight controller's failsafe flies"),
+        );
     }
     if s == MissionState::LinkLost && silent_s < 0.5 {
         t.go(sortie, MissionState::Return, "fc_link_restored", "vehicle state is back".into());
@@ -328,19 +351,36 @@ fn advance(
             sortie,
             MissionState::Land,
             "land_critical_battery",
-            format!("{:.0}% left, under the critical {:.0}%: landing here", vs.battery.remaining * 100.0, f.battery_critical * 100.0),
+            format!(
+                "{:.0}% left, under the critical {:.0}%: landing here",
+                vs.battery.remaining * 100.0,
+                f.battery_critical * 100.0
+            ),
         );
     }
     // Battery and geofence.
     if s.guarded() {
-        let left = charge_left_after_return(f, &vs.battery, sortie.current_a, vs.position_m, home, c.cruise_speed_m_s, c.landing_speed_m_s);
+        let left = charge_left_after_return(
+            f,
+            &vs.battery,
+            sortie.current_a,
+            vs.position_m,
+            home,
+            c.cruise_speed_m_s,
+            c.landing_speed_m_s,
+        );
         if left < f.battery_reserve {
             sortie.failsafes.push("return_low_battery".into());
             t.go(
                 sortie,
                 MissionState::Return,
                 "return_low_battery",
-                format!("{:.0}% left, {:.0}% after the flight home: reserve is {:.0}%", vs.battery.remaining * 100.0, left * 100.0, f.battery_reserve * 100.0),
+                format!(
+                    "{:.0}% left, {:.0}% after the flight home: reserve is {:.0}%",
+                    vs.battery.remaining * 100.0,
+                    left * 100.0,
+                    f.battery_reserve * 100.0
+                ),
             );
         }
         let airborne = matches!(s, MissionState::Transit | MissionState::Acquire | MissionState::Herd);
@@ -353,141 +393,209 @@ fn advance(
 
     let area = &world.protected_area;
     let mut goal = None;
-    match s {
-        MissionState::Idle => {
-            if let Some(r) = requests.first().filter(|_| vs.landed) {
-                sortie.target_tag = Some(r.tag_id);
-                sortie.herd_tags = config
-                    .herds
-                    .iter()
-                    .find(|herd| herd.tags.contains(&r.tag_id))
-                    .map_or_else(|| vec![r.tag_id], |herd| herd.tags.clone());
-                sortie.dispatch_position_m = Some(r.position_m);
-                sortie.land_at = None;
-                sortie.target_track = None;
-                sortie.herd = None;
-                sortie.herd_rear = None;
-                sortie.expelled_at_s = None;
-                t.go(sortie, MissionState::Takeoff, "dispatch", format!("tag {} is inside the protected area at {:.0?}", r.tag_id, r.position_m.truncate()));
-            }
-        }
-        MissionState::Takeoff => {
-            if vs.position_m.z >= h.cruise_altitude_m - 1.5 {
-                t.go(sortie, MissionState::Transit, "transit", format!("at {:.0} m", vs.position_m.z));
-            }
-        }
-        MissionState::Transit => {
-            if let Some(target) = target_ground(sortie, c, now) {
-                let point = standoff_point(area, target, h.standoff_m);
-                let d = point.distance(vs.position_m.truncate());
-                if d < h.acquire_within_m {
-                    t.go(sortie, MissionState::Acquire, "acquire", format!("{d:.0} m from the acquisition point"));
+    // A failsafe decided this step: the state's own logic waits for the next state.
+    if !t.done {
+        match s {
+            MissionState::Idle => {
+                if let Some(r) = requests.first().filter(|_| vs.landed) {
+                    sortie.target_tag = Some(r.tag_id);
+                    sortie.herd_tags = config
+                        .herds
+                        .iter()
+                        .find(|herd| herd.tags.contains(&r.tag_id))
+                        .map_or_else(|| vec![r.tag_id], |herd| herd.tags.clone());
+                    sortie.dispatch_position_m = Some(r.position_m);
+                    sortie.land_at = None;
+                    sortie.target_track = None;
+                    sortie.herd = None;
+                    sortie.herd_rear = None;
+                    sortie.expelled_at_s = None;
+                    t.go(
+                        sortie,
+                        MissionState::Takeoff,
+                        "dispatch",
+                        format!(
+                            "tag {} is inside the protected area at {:.0?}",
+                            r.tag_id,
+                            r.position_m.truncate()
+                        ),
+                    );
                 }
             }
-        }
-        MissionState::Acquire => {
-            let elapsed = (now - sortie.since_s) as f32;
-            let target = target_ground(sortie, c, now);
-            let matched = match (&latest_tracks, &camera, target) {
-                (Some(frame), Some(cam), Some(target)) => track_points(frame, cam, &vs, servo_height(&servo_cfg))
-                    .into_iter()
-                    .map(|(id, p)| (id, p, p.distance(target)))
-                    .filter(|(_, _, d)| *d < h.match_radius_m)
-                    .min_by(|a, b| a.2.total_cmp(&b.2)),
-                _ => None,
-            };
-            if let Some((id, p, d)) = matched {
-                sortie.target_track = Some(id);
-                sortie.herd_tracks = vec![id];
-                sortie.herd = Some(HerdEstimate { position_m: p, velocity_m_s: Vec2::ZERO, stamp_s: now });
-                sortie.tag_stale_reported = false;
-                goal = Some(ServoGoal { track_ids: vec![id], standoff_m: h.standoff_m });
-                t.go(sortie, MissionState::Herd, "target_acquired", format!("track {id}, {d:.1} m from the tag's predicted position"));
-            } else if elapsed > h.acquire_timeout_s {
-                t.go(sortie, MissionState::Return, "target_not_found", format!("nothing matched the tag in {elapsed:.0} s"));
+            MissionState::Takeoff => {
+                if vs.position_m.z >= h.cruise_altitude_m - 1.5 {
+                    t.go(sortie, MissionState::Transit, "transit", format!("at {:.0} m", vs.position_m.z));
+                }
             }
-        }
-        MissionState::Herd => {
-            // The herd's tracks, around the target (or its nearest successor).
-            if let (Some(frame), Some(cam)) = (&latest_tracks, &camera) {
-                let points = track_points(frame, cam, &vs, servo_height(&servo_cfg));
-                let anchor = sortie.herd.map(|e| e.position_m);
-                let target_point = points.iter().find(|(id, _)| Some(*id) == sortie.target_track).map(|p| p.1);
-                let centre = target_point.or_else(|| {
-                    anchor.and_then(|a| {
-                        points.iter().filter(|(_, p)| p.distance(a) < h.herd_radius_m).min_by(|x, y| x.1.distance(a).total_cmp(&y.1.distance(a))).map(|x| {
-                            sortie.target_track = Some(x.0);
-                            x.1
-                        })
-                    })
-                });
-                if let Some(centre) = centre {
-                    let herd: Vec<&(u64, Vec2)> = points.iter().filter(|(_, p)| p.distance(centre) < h.herd_radius_m).collect();
-                    sortie.herd_tracks = herd.iter().map(|x| x.0).collect();
-                    let rear = herd.iter().map(|(_, p)| area.signed_distance(*p)).fold(f32::INFINITY, f32::min);
-                    if rear.is_finite() {
-                        sortie.herd_rear = Some((rear, now));
+            MissionState::Transit => {
+                if let Some(target) = target_ground(sortie, c, now) {
+                    let point = standoff_point(area, target, h.standoff_m);
+                    let d = point.distance(vs.position_m.truncate());
+                    if d < h.acquire_within_m {
+                        t.go(
+                            sortie,
+                            MissionState::Acquire,
+                            "acquire",
+                            format!("{d:.0} m from the acquisition point"),
+                        );
                     }
                 }
             }
-            // The herd as the servo saw it in its latest frame.
-            if let Some(cmd) = latest_servo.as_ref().filter(|cmd| cmd.seen_age_s == 0.0)
-                && let Some(e) = cmd.errors
-            {
-                let p = e.target_m.truncate();
-                sortie.herd = Some(match sortie.herd {
-                    Some(prev) if cmd.stamp_s > prev.stamp_s => {
-                        let dt = (cmd.stamp_s - prev.stamp_s) as f32;
-                        let raw = (p - prev.position_m) / dt;
-                        let a = dt / (h.velocity_filter_s + dt);
-                        HerdEstimate { position_m: p, velocity_m_s: prev.velocity_m_s + (raw - prev.velocity_m_s) * a, stamp_s: cmd.stamp_s }
+            MissionState::Acquire => {
+                let elapsed = (now - sortie.since_s) as f32;
+                let target = target_ground(sortie, c, now);
+                let matched = match (&latest_tracks, &camera, target) {
+                    (Some(frame), Some(cam), Some(target)) => {
+                        track_points(frame, cam, &vs, servo_height(&servo_cfg))
+                            .into_iter()
+                            .map(|(id, p)| (id, p, p.distance(target)))
+                            .filter(|(_, _, d)| *d < h.match_radius_m)
+                            .min_by(|a, b| a.2.total_cmp(&b.2))
                     }
-                    _ => HerdEstimate { position_m: p, velocity_m_s: Vec2::ZERO, stamp_s: cmd.stamp_s },
-                });
-            }
-            let seen_age = sortie.herd.map_or(f64::INFINITY, |e| now - e.stamp_s);
-            // Tags: fresh fixes, or the visual estimate once they are stale.
-            let stale = |tag: &u16| {
-                sortie.tags.iter().find(|e| e.tag_id == *tag).is_none_or(|e| now - e.stamp_s > f64::from(h.tag_stale_after_s))
-            };
-            if !sortie.tag_stale_reported && sortie.herd_tags.iter().any(stale) {
-                sortie.tag_stale_reported = true;
-                t.events.write(MissionEvent { stamp_s: now, kind: "tag_stale".into(), reason: "tag reports are stale: herding on the visual target".into() });
-            }
-            // The herd's stragglers as seen must be out too, not only its collars.
-            let rear_out = sortie.herd_rear.is_none_or(|(rear, at)| now - at > 1.0 || rear >= h.expel_margin_m);
-            let expelled = rear_out && sortie.herd_tags.iter().all(|tag| {
-                let fresh = sortie.tags.iter().find(|e| e.tag_id == *tag).filter(|e| now - e.stamp_s <= f64::from(h.tag_stale_after_s));
-                let estimate = match fresh {
-                    Some(e) => Some((e.predict(now, h.max_prediction_s), e.velocity_m_s.truncate())),
-                    None => sortie.herd.filter(|_| seen_age < 1.0).map(|e| (e.position_m, e.velocity_m_s)),
+                    _ => None,
                 };
-                estimate.is_some_and(|(p, v)| is_expelled(area, p, v, h.expel_margin_m, h.expel_outward_speed_m_s))
-            });
-            if expelled {
-                sortie.expelled_at_s = Some(now);
-                t.go(sortie, MissionState::Return, "expelled", format!("every tagged elephant of the herd is {:.0} m beyond the boundary and moving away", h.expel_margin_m));
-            } else if seen_age > f64::from(h.lost_target_after_s) {
-                sortie.target_track = None;
-                sortie.herd_tracks.clear();
-                t.go(sortie, MissionState::Acquire, "target_lost", format!("target unseen for {seen_age:.1} s: re-acquire from GPS"));
-            } else {
-                goal = Some(ServoGoal { track_ids: sortie.herd_tracks.clone(), standoff_m: h.standoff_m });
+                if let Some((id, p, d)) = matched {
+                    sortie.target_track = Some(id);
+                    sortie.herd_tracks = vec![id];
+                    sortie.herd =
+                        Some(HerdEstimate { position_m: p, velocity_m_s: Vec2::ZERO, stamp_s: now });
+                    sortie.tag_stale_reported = false;
+                    goal = Some(ServoGoal { track_ids: vec![id], standoff_m: h.standoff_m });
+                    t.go(
+                        sortie,
+                        MissionState::Herd,
+                        "target_acquired",
+                        format!("track {id}, {d:.1} m from the tag's predicted position"),
+                    );
+                } else if elapsed > h.acquire_timeout_s {
+                    t.go(
+                        sortie,
+                        MissionState::Return,
+                        "target_not_found",
+                        format!("nothing matched the tag in {elapsed:.0} s"),
+                    );
+                }
             }
-        }
-        MissionState::Return => {
-            let d = vs.position_m.truncate().distance(home);
-            if now >= sortie.hold_until_s && d < h.home_radius_m && vs.velocity_m_s.truncate().length() < 0.5 {
-                t.go(sortie, MissionState::Land, "land", format!("{d:.1} m from home"));
+            MissionState::Herd => {
+                // The herd's tracks, around the target (or its nearest successor).
+                if let (Some(frame), Some(cam)) = (&latest_tracks, &camera) {
+                    let points = track_points(frame, cam, &vs, servo_height(&servo_cfg));
+                    let anchor = sortie.herd.map(|e| e.position_m);
+                    let target_point =
+                        points.iter().find(|(id, _)| Some(*id) == sortie.target_track).map(|p| p.1);
+                    let centre = target_point.or_else(|| {
+                        anchor.and_then(|a| {
+                            points
+                                .iter()
+                                .filter(|(_, p)| p.distance(a) < h.herd_radius_m)
+                                .min_by(|x, y| x.1.distance(a).total_cmp(&y.1.distance(a)))
+                                .map(|x| {
+                                    sortie.target_track = Some(x.0);
+                                    x.1
+                                })
+                        })
+                    });
+                    if let Some(centre) = centre {
+                        let herd: Vec<&(u64, Vec2)> =
+                            points.iter().filter(|(_, p)| p.distance(centre) < h.herd_radius_m).collect();
+                        sortie.herd_tracks = herd.iter().map(|x| x.0).collect();
+                        let rear =
+                            herd.iter().map(|(_, p)| area.signed_distance(*p)).fold(f32::INFINITY, f32::min);
+                        if rear.is_finite() {
+                            sortie.herd_rear = Some((rear, now));
+                        }
+                    }
+                }
+                // The herd as the servo saw it in its latest frame.
+                if let Some(cmd) = latest_servo.as_ref().filter(|cmd| cmd.seen_age_s == 0.0)
+                    && let Some(e) = cmd.errors
+                {
+                    let p = e.target_m.truncate();
+                    sortie.herd = Some(match sortie.herd {
+                        Some(prev) if cmd.stamp_s > prev.stamp_s => {
+                            let dt = (cmd.stamp_s - prev.stamp_s) as f32;
+                            let raw = (p - prev.position_m) / dt;
+                            let a = dt / (h.velocity_filter_s + dt);
+                            HerdEstimate {
+                                position_m: p,
+                                velocity_m_s: prev.velocity_m_s + (raw - prev.velocity_m_s) * a,
+                                stamp_s: cmd.stamp_s,
+                            }
+                        }
+                        _ => HerdEstimate { position_m: p, velocity_m_s: Vec2::ZERO, stamp_s: cmd.stamp_s },
+                    });
+                }
+                let seen_age = sortie.herd.map_or(f64::INFINITY, |e| now - e.stamp_s);
+                // Tags: fresh fixes, or the visual estimate once they are stale.
+                let stale = |tag: &u16| {
+                    sortie
+                        .tags
+                        .iter()
+                        .find(|e| e.tag_id == *tag)
+                        .is_none_or(|e| now - e.stamp_s > f64::from(h.tag_stale_after_s))
+                };
+                if !sortie.tag_stale_reported && sortie.herd_tags.iter().any(stale) {
+                    sortie.tag_stale_reported = true;
+                    t.events.write(MissionEvent {
+                        stamp_s: now,
+                        kind: "tag_stale".into(),
+                        reason: "tag reports are stale: herding on the visual target".into(),
+                    });
+                }
+                // The herd's stragglers as seen must be out too, not only its collars.
+                let rear_out =
+                    sortie.herd_rear.is_none_or(|(rear, at)| now - at > 1.0 || rear >= h.expel_margin_m);
+                let expelled = rear_out
+                    && sortie.herd_tags.iter().all(|tag| {
+                        let fresh = sortie
+                            .tags
+                            .iter()
+                            .find(|e| e.tag_id == *tag)
+                            .filter(|e| now - e.stamp_s <= f64::from(h.tag_stale_after_s));
+                        let estimate = match fresh {
+                            Some(e) => Some((e.predict(now, h.max_prediction_s), e.velocity_m_s.truncate())),
+                            None => {
+                                sortie.herd.filter(|_| seen_age < 1.0).map(|e| (e.position_m, e.velocity_m_s))
+                            }
+                        };
+                        estimate.is_some_and(|(p, v)| {
+                            is_expelled(area, p, v, h.expel_margin_m, h.expel_outward_speed_m_s)
+                        })
+                    });
+                if expelled {
+                    sortie.expelled_at_s = Some(now);
+                    t.go(sortie, MissionState::Return, "expelled", format!("every tagged elephant of the herd is {:.0} m beyond the boundary and moving away", h.expel_margin_m));
+                } else if seen_age > f64::from(h.lost_target_after_s) {
+                    sortie.target_track = None;
+                    sortie.herd_tracks.clear();
+                    t.go(
+                        sortie,
+                        MissionState::Acquire,
+                        "target_lost",
+                        format!("target unseen for {seen_age:.1} s: re-acquire from GPS"),
+                    );
+                } else {
+                    goal =
+                        Some(ServoGoal { track_ids: sortie.herd_tracks.clone(), standoff_m: h.standoff_m });
+                }
             }
-        }
-        MissionState::Land => {
-            if vs.landed && !vs.armed {
-                sortie.completed += 1;
-                t.go(sortie, MissionState::Idle, "landed", "disarmed on the pad".into());
+            MissionState::Return => {
+                let d = vs.position_m.truncate().distance(home);
+                if now >= sortie.hold_until_s
+                    && d < h.home_radius_m
+                    && vs.velocity_m_s.truncate().length() < 0.5
+                {
+                    t.go(sortie, MissionState::Land, "land", format!("{d:.1} m from home"));
+                }
             }
+            MissionState::Land => {
+                if vs.landed && !vs.armed {
+                    sortie.completed += 1;
+                    t.go(sortie, MissionState::Idle, "landed", "disarmed on the pad".into());
+                }
+            }
+            MissionState::LinkLost => {}
         }
-        MissionState::LinkLost => {}
     }
     if servo_target.0 != goal {
         servo_target.0 = goal;
@@ -528,13 +636,20 @@ fn command(
     camera_out.write(CameraCommand { on: camera_on });
     // The sound only from the protected area's side: from elsewhere it would push the herd the
     // wrong way.
-    let on_side = target.is_some_and(|p| bearing_error(area, p, vs.position_m.truncate()).abs() < h.sound_within_rad());
+    let on_side =
+        target.is_some_and(|p| bearing_error(area, p, vs.position_m.truncate()).abs() < h.sound_within_rad());
     sound_out.write(SoundCommand { on: s == MissionState::Herd && on_side });
     let cmd = match s {
         MissionState::Idle | MissionState::LinkLost => return,
         MissionState::Takeoff => fly_to(c, &vs, home.extend(h.cruise_altitude_m), false, Facing::Keep),
         MissionState::Transit => match target {
-            Some(p) => fly_to(c, &vs, standoff_point(area, p, h.standoff_m).extend(h.cruise_altitude_m), false, Facing::Travel),
+            Some(p) => fly_to(
+                c,
+                &vs,
+                standoff_point(area, p, h.standoff_m).extend(h.cruise_altitude_m),
+                false,
+                Facing::Travel,
+            ),
             None => VelocityCommand::HOLD,
         },
         MissionState::Acquire => match target {
@@ -595,10 +710,12 @@ fn herd_command(
     let drone = vs.position_m.truncate();
     let radial = (drone - centre).normalize_or(-outward(area, centre));
     let phi = bearing_error(area, centre, drone);
-    let tangential = radial.perp() * (h.orbit_gain * phi * h.standoff_m).clamp(-c.cruise_speed_m_s, c.cruise_speed_m_s);
+    let tangential =
+        radial.perp() * (h.orbit_gain * phi * h.standoff_m).clamp(-c.cruise_speed_m_s, c.cruise_speed_m_s);
     let velocity = sortie.herd.map_or(Vec2::ZERO, |e| e.velocity_m_s) * h.feed_forward + tangential;
     let (ff_forward, ff_right) = to_body(velocity, heading);
-    let up = (c.altitude_gain * (h.herd_altitude_m - vs.position_m.z)).clamp(-c.vertical_speed_m_s, c.vertical_speed_m_s);
+    let up = (c.altitude_gain * (h.herd_altitude_m - vs.position_m.z))
+        .clamp(-c.vertical_speed_m_s, c.vertical_speed_m_s);
     VelocityCommand {
         forward_m_s: servo.forward_m_s + ff_forward,
         right_m_s: servo.right_m_s + ff_right,

@@ -36,7 +36,9 @@ mod tests {
         let area = ProtectedArea::Circle { center_m: [0.0, 0.0], radius_m: 500.0 };
         let p = standoff_point(&area, Vec2::new(300.0, 400.0), 20.0);
         assert!((p - Vec2::new(288.0, 384.0)).length() < 1e-3, "{p}");
-        let poly = ProtectedArea::Polygon { vertices_m: vec![[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]] };
+        let poly = ProtectedArea::Polygon {
+            vertices_m: vec![[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]],
+        };
         let p = standoff_point(&poly, Vec2::new(250.0, 50.0), 10.0);
         assert!((p - Vec2::new(240.0, 50.0)).length() < 1e-3, "{p}");
     }
