@@ -143,6 +143,11 @@ impl VisualServo {
         }
     }
 
+    /// The errors of the latest sighting.
+    pub fn last_errors(&self) -> Option<ServoErrors> {
+        self.last_errors
+    }
+
     /// The configuration.
     pub fn config(&self) -> &ServoConfig {
         &self.config
