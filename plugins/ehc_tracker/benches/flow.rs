@@ -14,7 +14,10 @@
 //!
 //! Run: `cargo bench -p ehc_tracker --bench flow`. Prints figures; asserts nothing about time.
 //! `EHC_BENCH_BOXES=0,10` limits the rows; `EHC_BENCH_SET="lk_window_px=9;lk_max_level=2"`
-//! overrides `[tracker]` keys (tuning runs).
+//! overrides `[tracker]` keys (tuning runs). `EHC_BENCH_COMPARE=1` times every row twice in the
+//! same run, first the previous code path (OpenCV's grey conversion copied into the pyramid,
+//! corners detected in every box every frame: `corner_redetect_interval_frames = 1`), then the
+//! current one, and prints their ratio.
 #[path = "../tests/common/mod.rs"]
 mod common;
 
@@ -82,7 +85,8 @@ fn main() {
         "measured %",
         "bg measured %"
     );
-    let mut background_only_ms = None;
+    // Per code path (new, old): the background-only step's median.
+    let mut background_only_ms = [None, None];
     let rows: Vec<usize> = std::env::var("EHC_BENCH_BOXES")
         .ok()
         .map(|v| v.split(',').filter_map(|n| n.trim().parse().ok()).collect())
@@ -108,50 +112,71 @@ fn main() {
                 })
                 .collect()
         };
-        let mut tracker = FlowTracker::new(config());
-        if std::env::var("EHC_BENCH_FULL_DERIVATIVES").is_ok() {
-            // OpenCV's derivatives on every pixel of every level: the cost the default saves.
-            tracker = tracker.with_full_frame_derivatives();
-        }
-        let (mut times_ms, mut wall_ms) = (Vec::new(), Vec::new());
-        let (mut measured, mut asked, mut bg) = (0usize, 0usize, 0usize);
-        let mut prev = order[0];
-        let first = GreyOrRgbImage::Rgb { width: W as u32, height: H as u32, data: &frames[prev] };
-        tracker.track(&first, &[]);
-        for i in 0..320 {
-            let k = order[(i + 1) % order.len()];
-            let boxes = boxes_at(prev);
-            let frame = GreyOrRgbImage::Rgb { width: W as u32, height: H as u32, data: &frames[k] };
-            let (t0, c0) = (Instant::now(), thread_cpu_s());
-            let r = tracker.track(&frame, &boxes);
-            let cpu = (thread_cpu_s() - c0) * 1e3;
-            let wall = t0.elapsed().as_secs_f64() * 1e3;
-            if i >= 20 {
-                // The first 20 frames warm caches and allocate the buffers.
-                times_ms.push(cpu);
-                wall_ms.push(wall);
-                measured += r.measurements.len();
-                asked += boxes.len();
-                bg += usize::from(r.background.is_ok());
+        let compare = std::env::var("EHC_BENCH_COMPARE").is_ok();
+        let mut old_p50 = None;
+        for old in [true, false].into_iter().filter(|&old| compare || !old) {
+            let mut tracker = if old {
+                let cfg = FlowConfig { corner_redetect_interval_frames: 1, ..config() };
+                FlowTracker::new(cfg).with_opencv_grey_conversion()
+            } else {
+                FlowTracker::new(config())
+            };
+            if std::env::var("EHC_BENCH_FULL_DERIVATIVES").is_ok() {
+                // OpenCV's derivatives on every pixel of every level: the cost the default saves.
+                tracker = tracker.with_full_frame_derivatives();
             }
-            prev = k;
+            let (mut times_ms, mut wall_ms) = (Vec::new(), Vec::new());
+            let (mut measured, mut asked, mut bg) = (0usize, 0usize, 0usize);
+            let mut prev = order[0];
+            let first = GreyOrRgbImage::Rgb { width: W as u32, height: H as u32, data: &frames[prev] };
+            tracker.track(&first, &[]);
+            for i in 0..320 {
+                let k = order[(i + 1) % order.len()];
+                let boxes = boxes_at(prev);
+                let frame = GreyOrRgbImage::Rgb { width: W as u32, height: H as u32, data: &frames[k] };
+                let (t0, c0) = (Instant::now(), thread_cpu_s());
+                let r = tracker.track(&frame, &boxes);
+                let cpu = (thread_cpu_s() - c0) * 1e3;
+                let wall = t0.elapsed().as_secs_f64() * 1e3;
+                if i >= 20 {
+                    // The first 20 frames warm caches and allocate the buffers.
+                    times_ms.push(cpu);
+                    wall_ms.push(wall);
+                    measured += r.measurements.len();
+                    asked += boxes.len();
+                    bg += usize::from(r.background.is_ok());
+                }
+                prev = k;
+            }
+            times_ms.sort_by(f64::total_cmp);
+            wall_ms.sort_by(f64::total_cmp);
+            let mean = times_ms.iter().sum::<f64>() / times_ms.len() as f64;
+            let pct = |v: &[f64], p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+            let measured_pct = if asked == 0 { f64::NAN } else { 100.0 * measured as f64 / asked as f64 };
+            let bg_pct = 100.0 * bg as f64 / times_ms.len() as f64;
+            let p50 = pct(&times_ms, 0.5);
+            if n == 0 {
+                background_only_ms[usize::from(old)] = Some(p50);
+            }
+            // Marginal cost of one box over the background-only step.
+            let per_box = background_only_ms[usize::from(old)]
+                .filter(|_| n > 0)
+                .map_or(f64::NAN, |b| (p50 - b) / n as f64);
+            let label = if !compare {
+                String::new()
+            } else if old {
+                " old".into()
+            } else {
+                format!(" new, {:.2}x the old", p50 / old_p50.unwrap_or(f64::NAN))
+            };
+            println!(
+                "{n:>6} {p50:>11.3} {mean:>11.3} {:>11.3} {:>12.3} {per_box:>10.3} {measured_pct:>12.1} {bg_pct:>14.1}{label}",
+                pct(&times_ms, 0.95),
+                pct(&wall_ms, 0.5),
+            );
+            if old {
+                old_p50 = Some(p50);
+            }
         }
-        times_ms.sort_by(f64::total_cmp);
-        wall_ms.sort_by(f64::total_cmp);
-        let mean = times_ms.iter().sum::<f64>() / times_ms.len() as f64;
-        let pct = |v: &[f64], p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
-        let measured_pct = if asked == 0 { f64::NAN } else { 100.0 * measured as f64 / asked as f64 };
-        let bg_pct = 100.0 * bg as f64 / times_ms.len() as f64;
-        let p50 = pct(&times_ms, 0.5);
-        if n == 0 {
-            background_only_ms = Some(p50);
-        }
-        // Marginal cost of one box over the background-only step.
-        let per_box = background_only_ms.filter(|_| n > 0).map_or(f64::NAN, |b| (p50 - b) / n as f64);
-        println!(
-            "{n:>6} {p50:>11.3} {mean:>11.3} {:>11.3} {:>12.3} {per_box:>10.3} {measured_pct:>12.1} {bg_pct:>14.1}",
-            pct(&times_ms, 0.95),
-            pct(&wall_ms, 0.5),
-        );
     }
 }

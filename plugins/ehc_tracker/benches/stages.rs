@@ -46,6 +46,18 @@ fn main() {
     time("cvtColor RGB->grey", 50, || {
         imgproc::cvt_color(&mrgb, &mut grey, imgproc::COLOR_RGB2GRAY, 0).unwrap()
     });
+    let mut ours = vec![0u8; (w * h) as usize];
+    time("ehc_tracker::image::rgb_row_to_grey, whole frame", 50, || {
+        for (src, dst) in rgb.chunks_exact(3 * w as usize).zip(ours.chunks_exact_mut(w as usize)) {
+            ehc_tracker::image::rgb_row_to_grey(src, dst);
+        }
+    });
+    time("memory floor: max of the RGB frame's bytes", 50, || rgb.iter().fold(0u8, |a, &b| a.max(b)));
+    time("rgb_row_to_grey, a quarter frame (in cache)", 200, || {
+        for (src, dst) in rgb.chunks_exact(3 * w as usize).zip(ours.chunks_exact_mut(w as usize)).take(180) {
+            ehc_tracker::image::rgb_row_to_grey(src, dst);
+        }
+    });
     for (win, levels) in [(21, 3), (15, 3), (15, 2), (11, 3), (11, 2), (9, 2)] {
         let ws = Size::new(win, win);
         let (mut p0, mut p1) = (Vector::<Mat>::new(), Vector::<Mat>::new());

@@ -27,6 +27,19 @@ pub struct FlowConfig {
     /// `lk_max_level`). Level 1 scores a quarter of the pixels; the points are then tracked at
     /// full resolution, so accuracy is unchanged on the synthetic tests (see the README).
     pub corner_level: u32,
+    /// Corners are kept from frame to frame (KLT practice: Shi & Tomasi 1994 select features once
+    /// and track them; OpenCV's `lk_track.py` sample detects new ones every 5 frames): a box's
+    /// forward-backward-surviving RANSAC inliers are tracked again next frame, and Shi-Tomasi is
+    /// re-run in the box only when fewer than this share of the corners its last detection found
+    /// are left inside it (0..1; 1 re-detects as soon as one is lost).
+    pub corner_redetect_fraction: f32,
+    /// Corners are re-detected at least every this many frames (1 = every frame, the behaviour
+    /// without reuse), so that they keep covering the box as it turns, scales or is occluded.
+    pub corner_redetect_interval_frames: u32,
+    /// A box given more than this share of its width (height) away from where flow moved it, on
+    /// any edge, was re-initialised (by a detection, through the association's filter): its
+    /// corners are re-detected, since the kept ones may lie on what the old box wrongly covered.
+    pub corner_redetect_box_change: f32,
     /// Lucas-Kanade window side, pixels (odd). OpenCV's default is 21 and its `lk_track` sample's
     /// 15; a point's cost grows with the window's area, and 9 costs about a quarter of 15 here
     /// (`benches/stages.rs`) with every synthetic accuracy test still within 0.1 px.
@@ -84,6 +97,9 @@ impl Default for FlowConfig {
             corner_quality_level: 0.01,
             corner_min_distance_px: 4.0,
             corner_level: 1,
+            corner_redetect_fraction: 0.6,
+            corner_redetect_interval_frames: 10,
+            corner_redetect_box_change: 0.1,
             lk_window_px: 9,
             lk_max_level: 2,
             lk_max_iterations: 10,
@@ -114,6 +130,14 @@ impl Validate for FlowConfig {
         v.range("corner_quality_level", self.corner_quality_level, 1e-6, 1.0);
         v.range("corner_min_distance_px", self.corner_min_distance_px, 0.0, 1000.0);
         v.range("corner_level", f64::from(self.corner_level), 0.0, f64::from(self.lk_max_level));
+        v.range("corner_redetect_fraction", f64::from(self.corner_redetect_fraction), 0.0, 1.0);
+        v.range(
+            "corner_redetect_interval_frames",
+            f64::from(self.corner_redetect_interval_frames),
+            1.0,
+            1_000_000.0,
+        );
+        v.range("corner_redetect_box_change", f64::from(self.corner_redetect_box_change), 0.0, 100.0);
         v.range("lk_window_px", f64::from(self.lk_window_px), 3.0, 101.0);
         if self.lk_window_px.is_multiple_of(2) {
             v.fail("lk_window_px", format!("{} must be odd", self.lk_window_px));

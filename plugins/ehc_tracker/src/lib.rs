@@ -7,7 +7,9 @@
 //! Lucas-Kanade, kept only if they pass the forward-backward check (Kalal et al. 2010), and fitted
 //! by a RANSAC similarity (rotation, uniform scale, translation) that moves the box. Points on a
 //! grid outside every box give the background homography (RANSAC), the camera-motion matrix. Each
-//! frame's grey pyramid is built once and reused by all tracks and by the next frame, and its
+//! frame is converted to grey straight into its pyramid's bordered level 0 (bit-identical to
+//! OpenCV's `cvtColor`, tested); the pyramid is built once and reused by all tracks and by the
+//! next frame, and its
 //! Scharr derivatives are computed only in the windows Lucas-Kanade reads (bit-identical to
 //! OpenCV's full-frame ones, a test checks). The defaults were tuned for speed on the `stages`
 //! and `flow` benches within the synthetic accuracy tests' 0.1 px (see the README). A fit that
@@ -40,6 +42,8 @@
 //! [`FlowConfig`], section `[tracker]` (see its fields for units and sources):
 //! - corners: `corners_per_1000_px2 = 4.0`, `max_corners_per_box = 60`, `corner_box_inset = 0.1`,
 //!   `corner_quality_level = 0.01`, `corner_min_distance_px = 4.0`, `corner_level = 1`;
+//! - corner reuse: `corner_redetect_fraction = 0.6`, `corner_redetect_interval_frames = 10`,
+//!   `corner_redetect_box_change = 0.1`;
 //! - Lucas-Kanade: `lk_window_px = 9`, `lk_max_level = 2`,
 //!   `lk_max_iterations = 10`, `lk_epsilon_px = 0.03`; `fb_max_error_px = 1.0` (Kalal et al.);
 //! - box fit: `box_ransac_threshold_px = 1.0`, `box_min_inliers = 6`, `box_min_inlier_ratio = 0.5`,

@@ -12,9 +12,13 @@
 //! (3·10·3 Scharr smoothing, differences of neighbours, reflect-101 at the image's edges, zero
 //! outside it) into a buffer laid out like OpenCV's (a `win`-pixel border). A test checks that
 //! flow results are identical to OpenCV's full-derivative pyramid.
-use opencv::core::{BORDER_CONSTANT, BORDER_REFLECT_101, CV_16SC2, Mat, Point2f, Size, Vector};
+use opencv::core::{
+    BORDER_CONSTANT, BORDER_REFLECT_101, CV_8UC1, CV_16SC2, Mat, Point2f, Rect, Size, Vector,
+};
 use opencv::prelude::*;
 use opencv::video;
+
+use crate::image::{GreyOrRgbImage, rgb_row_to_grey};
 
 /// Longest row segment one point's window needs (window side + 3), pixels.
 const MAX_SPAN: usize = 104;
@@ -22,6 +26,10 @@ const MAX_SPAN: usize = 104;
 /// One frame's pyramid as Lucas-Kanade takes it.
 #[derive(Default)]
 pub(crate) struct FlowPyramid {
+    /// Level 0 with its border (`CV_8UC1`, the LK window each side), written by
+    /// [`build_from_frame`](Self::build_from_frame): the grey conversion writes straight into it
+    /// and `buildOpticalFlowPyramid` takes its interior as level 0 without copying.
+    level0: Mat,
     /// Level images from `buildOpticalFlowPyramid`, each a view into a bordered buffer.
     images: Vector<Mat>,
     /// Per level, the derivative buffer with its border (`CV_16SC2`, `win` pixels each side).
@@ -65,6 +73,24 @@ impl FlowPyramid {
             )?;
             return Ok(());
         }
+        self.build_images(grey, win, max_level, false)
+    }
+
+    /// `buildOpticalFlowPyramid` without derivatives into `images` (level 0 is `grey` itself when
+    /// `reuse_input` and it has the border), then the derivative buffers and the interleaved
+    /// headers.
+    fn build_images(
+        &mut self,
+        grey: &impl opencv::core::ToInputArray,
+        win: Size,
+        max_level: i32,
+        reuse_input: bool,
+    ) -> opencv::Result<()> {
+        if self.full_derivatives {
+            self.interleaved.clear();
+            self.deriv_buffers.clear();
+            self.full_derivatives = false;
+        }
         video::build_optical_flow_pyramid(
             grey,
             &mut self.images,
@@ -73,7 +99,7 @@ impl FlowPyramid {
             false,
             BORDER_REFLECT_101,
             BORDER_CONSTANT,
-            false,
+            reuse_input,
         )?;
         // Drop the headers before the buffers they view.
         self.interleaved.clear();
@@ -113,6 +139,43 @@ impl FlowPyramid {
             self.interleaved.push(header);
         }
         Ok(())
+    }
+
+    /// Build the pyramid of `frame` (checked: see [`GreyOrRgbImage::check`]) as
+    /// [`build`](Self::build) does without full derivatives, bit for bit, but without its copies:
+    /// the frame is converted to grey (or copied, if grey) straight into the interior of
+    /// [`level0`](Self::level0), whose border is then filled as OpenCV's `copyMakeBorder` with
+    /// `BORDER_REFLECT_101` would, and `buildOpticalFlowPyramid` reuses it as level 0
+    /// (`tryReuseInputImage`) instead of converting into a scratch image and copying that.
+    pub(crate) fn build_from_frame(
+        &mut self,
+        frame: &GreyOrRgbImage,
+        win: Size,
+        max_level: i32,
+    ) -> opencv::Result<()> {
+        let (w, h) = frame.size();
+        let (w, h) = (w as usize, h as usize);
+        let (bx, by) = (win.width.max(0) as usize, win.height.max(0) as usize);
+        let (rows, cols) = ((h + 2 * by) as i32, (w + 2 * bx) as i32);
+        if self.level0.rows() != rows || self.level0.cols() != cols || self.level0.typ() != CV_8UC1 {
+            self.level0 = Mat::zeros(rows, cols, CV_8UC1)?.to_mat()?;
+        }
+        let step = self.level0.step1(0)?;
+        let buffer = self.level0.data_bytes_mut()?;
+        for y in 0..h {
+            let row = &mut buffer[(y + by) * step + bx..][..w];
+            match *frame {
+                GreyOrRgbImage::Grey { data, .. } => row.copy_from_slice(&data[y * w..][..w]),
+                GreyOrRgbImage::Rgb { data, .. } => rgb_row_to_grey(&data[3 * y * w..][..3 * w], row),
+            }
+        }
+        fill_border_reflect_101(buffer, step, (w, h), (bx, by));
+        // Out of `self` while OpenCV is given a view of it (the pyramid's level 0 then shares it).
+        let level0 = std::mem::take(&mut self.level0);
+        let built = Mat::roi(&level0, Rect::new(bx as i32, by as i32, w as i32, h as i32))
+            .and_then(|interior| self.build_images(&interior, win, max_level, true));
+        self.level0 = level0;
+        built
     }
 
     /// The pyramid as `calcOpticalFlowPyrLK` takes it.
@@ -233,6 +296,38 @@ impl FlowPyramid {
     }
 }
 
+/// OpenCV's `borderInterpolate` for `BORDER_REFLECT_101` (`gfedcb|abcdefgh|gfedcba`): the pixel
+/// index that `p` (outside `0..len` by any amount) reads.
+fn reflect_101(mut p: i64, len: i64) -> i64 {
+    if len <= 1 {
+        return 0;
+    }
+    while p < 0 || p >= len {
+        p = if p < 0 { -p } else { 2 * (len - 1) - p };
+    }
+    p
+}
+
+/// Fill the border of a `bx`/`by`-pixel bordered 8-bit image (`step` bytes per row, the
+/// `w`×`h` interior at `(bx, by)`) by `BORDER_REFLECT_101` of the interior, as `copyMakeBorder`:
+/// left and right of every interior row first, then whole rows above and below.
+fn fill_border_reflect_101(buffer: &mut [u8], step: usize, (w, h): (usize, usize), (bx, by): (usize, usize)) {
+    let (wi, hi) = (w as i64, h as i64);
+    for y in by..by + h {
+        let row = &mut buffer[y * step..][..w + 2 * bx];
+        for k in 1..=bx {
+            row[bx - k] = row[bx + reflect_101(-(k as i64), wi) as usize];
+            row[bx + w - 1 + k] = row[bx + reflect_101(wi - 1 + k as i64, wi) as usize];
+        }
+    }
+    for k in 1..=by {
+        let above = by + reflect_101(-(k as i64), hi) as usize;
+        buffer.copy_within(above * step..above * step + w + 2 * bx, (by - k) * step);
+        let below = by + reflect_101(hi - 1 + k as i64, hi) as usize;
+        buffer.copy_within(below * step..below * step + w + 2 * bx, (by + h - 1 + k) * step);
+    }
+}
+
 /// One row of OpenCV's `calcSharrDeriv`: from the rows above (`a`), at (`m`) and below (`b`),
 /// columns `c − 1 ..= c + 1` for each output column, write the interleaved `(dx, dy)` of the
 /// `d.len() / 2 = a.len() − 2` columns: `dx = t0[c+1] − t0[c−1]` with `t0 = 3·(a + b) + 10·m`,
@@ -252,5 +347,95 @@ fn scharr_row(a: &[u8], m: &[u8], b: &[u8], d: &mut [i16]) {
     for (k, out) in d.chunks_exact_mut(2).enumerate() {
         out[0] = t0(k + 2).wrapping_sub(t0(k));
         out[1] = t1(k).wrapping_add(t1(k + 2)).wrapping_mul(3).wrapping_add(t1(k + 1).wrapping_mul(10));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opencv::core::{Vec3b, copy_make_border};
+    use opencv::imgproc;
+
+    fn pseudo_random(n: usize, seed: u32) -> Vec<u8> {
+        let mut state = seed | 1;
+        (0..n)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 17;
+                state ^= state << 5;
+                (state >> 24) as u8
+            })
+            .collect()
+    }
+
+    #[test]
+    fn reflect_101_is_opencvs_border_rule() {
+        let got: Vec<i64> = (-5..9).map(|p| reflect_101(p, 4)).collect();
+        assert_eq!(got, [1, 2, 3, 2, 1, 0, 1, 2, 3, 2, 1, 0, 1, 2]);
+        assert_eq!(reflect_101(-3, 1), 0);
+    }
+
+    #[test]
+    fn the_frame_is_converted_into_a_bordered_level_0_that_opencv_reuses() {
+        // RGB and grey frames, down to the window's own size (border wider than the image).
+        for (w, h, win) in [(64, 48, 9), (33, 17, 9), (9, 9, 9), (40, 30, 15)] {
+            let rgb = pseudo_random(3 * w * h, (w * h) as u32);
+            let grey_bytes = pseudo_random(w * h, 7);
+            let frames = [
+                GreyOrRgbImage::Rgb { width: w as u32, height: h as u32, data: &rgb },
+                GreyOrRgbImage::Grey { width: w as u32, height: h as u32, data: &grey_bytes },
+            ];
+            for frame in frames {
+                let (rows, cols) = (h as i32, w as i32);
+                let grey = match frame {
+                    GreyOrRgbImage::Rgb { data, .. } => {
+                        let m = Mat::new_rows_cols_with_bytes::<Vec3b>(rows, cols, data).unwrap();
+                        let mut g = Mat::default();
+                        imgproc::cvt_color(&m, &mut g, imgproc::COLOR_RGB2GRAY, 0).unwrap();
+                        g
+                    }
+                    GreyOrRgbImage::Grey { data, .. } => {
+                        Mat::new_rows_cols_with_data(rows, cols, data).unwrap().try_clone().unwrap()
+                    }
+                };
+                let mut bordered = Mat::default();
+                copy_make_border(
+                    &grey,
+                    &mut bordered,
+                    win,
+                    win,
+                    win,
+                    win,
+                    BORDER_REFLECT_101,
+                    Default::default(),
+                )
+                .unwrap();
+                let (mut ours, mut reference) = (FlowPyramid::default(), FlowPyramid::default());
+                let size = Size::new(win, win);
+                ours.build_from_frame(&frame, size, 2).unwrap();
+                reference.build(&grey, size, 2, false).unwrap();
+                assert_eq!(ours.level0.data_bytes().unwrap(), bordered.data_bytes().unwrap(), "{w}x{h}");
+                // Level 0 is a view of that buffer, not a copy, and every level is OpenCV's.
+                let level0 = ours.image(0).unwrap();
+                let interior = unsafe {
+                    ours.level0.data().add(win as usize * ours.level0.step1(0).unwrap() + win as usize)
+                };
+                assert_eq!(level0.data(), interior);
+                assert_eq!(ours.images.len(), reference.images.len());
+                for level in 0..ours.images.len() {
+                    let (a, b) = (ours.image(level).unwrap(), reference.image(level).unwrap());
+                    assert_eq!(a.size().unwrap(), b.size().unwrap());
+                    for r in 0..a.rows() {
+                        let (ra, rb) = (a.row(r).unwrap(), b.row(r).unwrap());
+                        let (ra, rb) = (ra.try_clone().unwrap(), rb.try_clone().unwrap());
+                        assert_eq!(
+                            ra.data_bytes().unwrap(),
+                            rb.data_bytes().unwrap(),
+                            "{w}x{h} level {level} row {r}"
+                        );
+                    }
+                }
+            }
+        }
     }
 }

@@ -11,13 +11,28 @@
 //! where it started (Kalal et al. 2010). Each box then gets its similarity
 //! ([`crate::box_flow`]) and the background its homography ([`crate::background`]).
 //!
+//! A box's corners are kept from frame to frame, as KLT trackers do (Shi & Tomasi 1994 select
+//! features once and track them while they last; OpenCV's `lk_track.py` sample adds new ones
+//! every 5 frames): the points that passed the forward-backward check and were RANSAC inliers of
+//! the box's fit are, at their tracked positions, the next frame's points for that track. The
+//! box is sampled again with Shi-Tomasi only when (see [`FlowConfig`]'s `corner_redetect_*`)
+//! fewer than `corner_redetect_fraction` of the corners its last detection found are left inside
+//! its sampling region (the box given, less its inset: points that left it are dropped), when its
+//! corners are `corner_redetect_interval_frames` old, when the box given differs from the one flow
+//! moved it to by more than `corner_redetect_box_change` of its side (a detection re-initialised
+//! it), or when it has no kept corners (new track, skipped fit, previous frame missing). The kept
+//! corners live in the tracker keyed by track id, only for the tracks of the last call that were
+//! measured: a track that is not given again, or not measured, loses them; any frame that
+//! breaks the sequence (invalid, another size, [`FlowTracker::reset`]) drops them all.
+//!
 //! Every buffer (pyramids and their derivative buffers, point lists, masks) lives in the tracker
 //! and is reused, so a frame of the same size allocates little on our side: the returned
 //! [`FlowResult`]'s vectors and a few `Mat` headers (OpenCV's own calls allocate internally).
+use std::collections::HashMap;
 use std::ops::Range;
 
 use ehc_core::messages::PixelBox;
-use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
+use opencv::core::{Mat, Point2f, Rect, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::video;
 
 use crate::background::{fit_homography, sample_grid};
@@ -43,9 +58,30 @@ pub struct FlowTracker {
     pyramid: FlowPyramid,
     /// Reference mode: OpenCV computes every derivative of every level (tests, benches).
     full_derivatives: bool,
+    /// Reference mode: OpenCV's grey conversion into `grey_scratch`, copied into the pyramid.
+    opencv_grey: bool,
     grey_scratch: Mat,
     scratch: Scratch,
+    /// Per track id, the corners kept for the next call (in the previous frame's pixels).
+    kept: HashMap<u64, KeptCorners>,
+    /// Last call's kept corners while this call's are collected (a buffer, empty between calls).
+    kept_before: HashMap<u64, KeptCorners>,
+    /// Shi-Tomasi detections run in boxes since the tracker was made.
+    corner_detections: u64,
     last_error: Option<String>,
+}
+
+/// The corners kept for one track from one call to the next.
+#[derive(Debug, Clone, PartialEq)]
+struct KeptCorners {
+    /// Where they were tracked to: pixels of the frame the next call tracks from.
+    points: Vec<Point2f>,
+    /// The box flow moved the track to in that frame (a box given far from it was re-initialised).
+    expected: PixelBox,
+    /// How many corners the detection they come from found.
+    detected: u32,
+    /// Frames tracked since that detection.
+    age: u32,
 }
 
 /// Buffers reused from frame to frame.
@@ -69,6 +105,11 @@ struct Scratch {
 struct Job {
     index: usize,
     points: Range<usize>,
+    /// Corners found by the detection the points come from, and frames since.
+    detected: u32,
+    age: u32,
+    /// The kept corners' buffer, reused for the next call's (empty for a new detection).
+    buffer: Vec<Point2f>,
 }
 
 impl FlowTracker {
@@ -80,10 +121,23 @@ impl FlowTracker {
             prev_pyramid: FlowPyramid::default(),
             pyramid: FlowPyramid::default(),
             full_derivatives: false,
+            opencv_grey: false,
             grey_scratch: Mat::default(),
             scratch: Scratch::default(),
+            kept: HashMap::new(),
+            kept_before: HashMap::new(),
+            corner_detections: 0,
             last_error: None,
         }
+    }
+
+    /// The same tracker, but with the frame converted to grey by OpenCV's `cvtColor` into a
+    /// scratch image that `buildOpticalFlowPyramid` then copies, instead of converted straight
+    /// into the pyramid's level 0 (same pixels, tested): the cost it saves (benches).
+    pub fn with_opencv_grey_conversion(mut self) -> Self {
+        self.opencv_grey = true;
+        self.reset();
+        self
     }
 
     /// The same tracker, but with every derivative of every pyramid level computed by OpenCV's
@@ -91,7 +145,7 @@ impl FlowTracker {
     /// the default must match exactly (tests), and the cost it saves (benches).
     pub fn with_full_frame_derivatives(mut self) -> Self {
         self.full_derivatives = true;
-        self.previous = None;
+        self.reset();
         self
     }
 
@@ -110,9 +164,27 @@ impl FlowTracker {
         self.last_error.as_deref()
     }
 
-    /// Forget the previous frame: the next call measures nothing (a cut in the video).
+    /// Forget the previous frame (and every kept corner): the next call measures nothing (a cut
+    /// in the video).
     pub fn reset(&mut self) {
         self.previous = None;
+        self.kept.clear();
+    }
+
+    /// The corners kept for `track_id` for the next call, in the pixels of the frame it tracks
+    /// from (see the module docs), with the number of frames since they were detected.
+    pub fn kept_corners(&self, track_id: u64) -> Option<(&[Point2f], u32)> {
+        self.kept.get(&track_id).map(|k| (k.points.as_slice(), k.age))
+    }
+
+    /// How many tracks have corners kept for the next call (at most the boxes of the last call).
+    pub fn tracks_with_kept_corners(&self) -> usize {
+        self.kept.len()
+    }
+
+    /// How many times Shi-Tomasi corners were detected in a box since the tracker was made.
+    pub fn corner_detections(&self) -> u64 {
+        self.corner_detections
     }
 
     /// Track `boxes` (track id, box in the previous frame's pixels) from the previous frame into
@@ -122,20 +194,22 @@ impl FlowTracker {
         let size = frame.size();
         self.last_error = None;
         if frame.check(self.config.lk_window_px).is_err() {
-            self.previous = None;
+            self.reset();
             return FlowResult::all_skipped(boxes, SkipReason::InvalidFrame);
         }
         if let Err(e) = self.build_pyramid(frame) {
             self.last_error = Some(e.to_string());
-            self.previous = None;
+            self.reset();
             return FlowResult::all_skipped(boxes, SkipReason::OpenCv);
         }
         let result = if self.previous == Some(size) {
             self.flow(size, boxes).unwrap_or_else(|e| {
                 self.last_error = Some(e.to_string());
+                self.kept.clear();
                 FlowResult::all_skipped(boxes, SkipReason::OpenCv)
             })
         } else {
+            self.kept.clear();
             FlowResult::all_skipped(boxes, SkipReason::NoPreviousFrame)
         };
         std::mem::swap(&mut self.prev_pyramid, &mut self.pyramid);
@@ -146,9 +220,13 @@ impl FlowTracker {
     fn build_pyramid(&mut self, frame: &GreyOrRgbImage) -> opencv::Result<()> {
         let win = self.win_size();
         let max_level = self.config.lk_max_level as i32;
-        let grey = frame.grey(&mut self.grey_scratch)?;
-        // The input is always copied into the pyramid (its bytes are borrowed only for this call).
-        self.pyramid.build(&grey, win, max_level, self.full_derivatives)
+        if self.full_derivatives || self.opencv_grey {
+            // The references: OpenCV's conversion and copy into the pyramid (and derivatives).
+            let grey = frame.grey(&mut self.grey_scratch)?;
+            return self.pyramid.build(&grey, win, max_level, self.full_derivatives);
+        }
+        // Converted (or copied) straight into the pyramid's bordered level 0.
+        self.pyramid.build_from_frame(frame, win, max_level)
     }
 
     fn win_size(&self) -> Size {
@@ -167,24 +245,41 @@ impl FlowTracker {
         s.jobs.clear();
         s.valid_boxes.clear();
 
+        // This call's kept corners are collected afresh; the last call's are taken as used, so
+        // whatever is left of them at the end (tracks not given again) is dropped.
+        std::mem::swap(&mut self.kept, &mut self.kept_before);
+        self.kept.clear();
         for (index, (track_id, bbox)) in boxes.iter().enumerate() {
+            let kept = self.kept_before.remove(track_id);
+            let mut job = None;
             let sampled = sampling_region(bbox, size.0, size.1, cfg).and_then(|roi| {
                 s.valid_boxes.push(*bbox);
+                let start = s.points.len();
+                if let Some(k) = kept.and_then(|k| reusable(k, bbox, roi, cfg)) {
+                    s.points.extend(k.points.iter().copied());
+                    let (detected, age) = (k.detected, k.age);
+                    job = Some(Job { index, points: start..s.points.len(), detected, age, buffer: k.points });
+                    return Ok(());
+                }
+                self.corner_detections += 1;
                 match sample_corners(&corner_image, corner_level, roi, cfg, &mut s.corners) {
-                    Ok(()) if s.corners.len() >= cfg.box_min_inliers as usize => Ok(()),
+                    Ok(()) if s.corners.len() >= cfg.box_min_inliers as usize => {
+                        s.points.extend(s.corners.iter());
+                        let detected = s.corners.len() as u32;
+                        let points = start..s.points.len();
+                        job = Some(Job { index, points, detected, age: 0, buffer: Vec::new() });
+                        Ok(())
+                    }
                     Ok(()) => Err(SkipReason::TooFewPoints),
                     Err(_) => Err(SkipReason::OpenCv),
                 }
             });
             match sampled {
-                Ok(()) => {
-                    let start = s.points.len();
-                    s.points.extend(s.corners.iter());
-                    s.jobs.push(Job { index, points: start..s.points.len() });
-                }
+                Ok(()) => s.jobs.extend(job),
                 Err(reason) => skipped.push((index, SkippedBox { track_id: *track_id, reason })),
             }
         }
+        self.kept_before.clear();
         let background_start = s.points.len();
         sample_grid(size, &s.valid_boxes, cfg, &mut s.points);
         let background_points = background_start..s.points.len();
@@ -217,21 +312,53 @@ impl FlowTracker {
         }
 
         let mut measurements = Vec::with_capacity(s.jobs.len());
-        for j in 0..s.jobs.len() {
-            let (index, points) = (s.jobs[j].index, s.jobs[j].points.clone());
-            let (track_id, bbox) = &boxes[index];
-            let sampled = points.len() as u32;
-            select_tracked(s, points, size, cfg.fb_max_error_px)?;
+        for mut job in s.jobs.drain(..) {
+            let (track_id, bbox) = &boxes[job.index];
+            let sampled = job.points.len() as u32;
+            select_tracked(
+                &s.points,
+                &s.forward,
+                &s.backward,
+                [&s.status, &s.back_status],
+                job.points,
+                size,
+                cfg.fb_max_error_px,
+                &mut s.from,
+                &mut s.to,
+            );
             match fit_box(*track_id, bbox, &s.from, &s.to, sampled, size, cfg, &mut s.inliers) {
-                Ok(m) => measurements.push(m),
-                Err(reason) => skipped.push((index, SkippedBox { track_id: *track_id, reason })),
+                Ok(m) => {
+                    // Kept for the next call: the inliers, where they were tracked to.
+                    job.buffer.clear();
+                    job.buffer
+                        .extend(s.to.iter().zip(s.inliers.iter()).filter(|(_, ok)| *ok != 0).map(|(p, _)| p));
+                    let kept = KeptCorners {
+                        points: job.buffer,
+                        expected: m.bbox,
+                        detected: job.detected,
+                        age: job.age + 1,
+                    };
+                    self.kept.insert(*track_id, kept);
+                    measurements.push(m);
+                }
+                Err(reason) => skipped.push((job.index, SkippedBox { track_id: *track_id, reason })),
             }
         }
         let background = if background_points.len() < cfg.background_min_inliers.max(4) as usize {
             Err(SkipReason::TooFewPoints)
         } else {
             let sampled = background_points.len() as u32;
-            select_tracked(s, background_points, size, cfg.fb_max_error_px)?;
+            select_tracked(
+                &s.points,
+                &s.forward,
+                &s.backward,
+                [&s.status, &s.back_status],
+                background_points,
+                size,
+                cfg.fb_max_error_px,
+                &mut s.from,
+                &mut s.to,
+            );
             fit_homography(&s.from, &s.to, sampled, size, cfg, &mut s.inliers)
         };
         skipped.sort_by_key(|(index, _)| *index);
@@ -248,19 +375,25 @@ impl std::fmt::Debug for FlowTracker {
     }
 }
 
-/// Fill `s.from` / `s.to` with the points of `range` that both LK passes tracked, that landed in
-/// the frame and whose forward-backward error is at most `fb_max_px`.
+/// Fill `from` / `to` with the points of `range` that both LK passes tracked (`status`: forward,
+/// backward), that landed in the frame and whose forward-backward error is at most `fb_max_px`.
+#[allow(clippy::too_many_arguments)]
 fn select_tracked(
-    s: &mut Scratch,
+    points: &Vector<Point2f>,
+    forward: &Vector<Point2f>,
+    backward: &Vector<Point2f>,
+    [status, back_status]: [&Vector<u8>; 2],
     range: Range<usize>,
     (w, h): (u32, u32),
     fb_max_px: f32,
-) -> opencv::Result<()> {
-    s.from.clear();
-    s.to.clear();
+    from: &mut Vector<Point2f>,
+    to: &mut Vector<Point2f>,
+) {
+    from.clear();
+    to.clear();
     let (w, h) = (w as f32, h as f32);
-    let (points, forward, backward) = (s.points.as_slice(), s.forward.as_slice(), s.backward.as_slice());
-    let (status, back_status) = (s.status.as_slice(), s.back_status.as_slice());
+    let (points, forward, backward) = (points.as_slice(), forward.as_slice(), backward.as_slice());
+    let (status, back_status) = (status.as_slice(), back_status.as_slice());
     for i in range {
         if status[i] == 0 || back_status[i] == 0 {
             continue;
@@ -270,11 +403,40 @@ fn select_tracked(
         let fb_sq = (back.x - p.x).powi(2) + (back.y - p.y).powi(2);
         // NaN fails every comparison, so non-finite points are dropped here too.
         if inside && fb_sq <= fb_max_px * fb_max_px {
-            s.from.push(p);
-            s.to.push(q);
+            from.push(p);
+            to.push(q);
         }
     }
-    Ok(())
+}
+
+/// `kept` (the corners of the box's track, from the last call) with the points outside `roi`
+/// (the box's sampling region) dropped, if they are still to be used: young enough, not thinned
+/// out, and the box not re-initialised (see the module docs); `None` if the box must be sampled
+/// again.
+fn reusable(mut kept: KeptCorners, bbox: &PixelBox, roi: Rect, cfg: &FlowConfig) -> Option<KeptCorners> {
+    if kept.age >= cfg.corner_redetect_interval_frames || reinitialised(bbox, &kept.expected, cfg) {
+        return None;
+    }
+    let (x0, y0) = (roi.x as f32, roi.y as f32);
+    let (x1, y1) = ((roi.x + roi.width) as f32, (roi.y + roi.height) as f32);
+    kept.points.retain(|p| p.x >= x0 && p.x <= x1 && p.y >= y0 && p.y <= y1);
+    let thinned = (kept.points.len() as f32) < cfg.corner_redetect_fraction * kept.detected as f32;
+    let too_few = kept.points.len() < cfg.box_min_inliers.max(2) as usize;
+    (!thinned && !too_few).then_some(kept)
+}
+
+/// Whether `given` differs from `expected` by more than `corner_redetect_box_change` of the
+/// expected box's width (height) on any edge; non-finite boxes count as re-initialised.
+fn reinitialised(given: &PixelBox, expected: &PixelBox, cfg: &FlowConfig) -> bool {
+    let (tx, ty) = (
+        cfg.corner_redetect_box_change * expected.width(),
+        cfg.corner_redetect_box_change * expected.height(),
+    );
+    let within = (given.x_min - expected.x_min).abs() <= tx
+        && (given.x_max - expected.x_max).abs() <= tx
+        && (given.y_min - expected.y_min).abs() <= ty
+        && (given.y_max - expected.y_max).abs() <= ty;
+    !within
 }
 
 /// One pyramidal Lucas-Kanade pass with the tracker's settings.

@@ -140,6 +140,30 @@ fn rgb_and_grey_frames_give_the_same_measurements() {
 }
 
 #[test]
+fn colour_frames_converted_into_the_pyramid_give_opencvs_conversion_results_exactly() {
+    // R, G and B from three textures moved alike: every weight of the conversion matters.
+    let shift = [1.0, 0.0, 1.75, 0.0, 1.0, -0.5];
+    let planes = [11u64, 12, 13].map(|seed| texture(W as i32, H as i32, seed, 2.0));
+    let frame = |moved: bool| -> Vec<u8> {
+        let g: Vec<Vec<u8>> =
+            planes.iter().map(|p| to_grey(&if moved { warp(p, shift) } else { p.clone() })).collect();
+        (0..g[0].len()).flat_map(|i| [g[0][i], g[1][i], g[2][i]]).collect()
+    };
+    let (a, b) = (frame(false), frame(true));
+    let boxes = [(1, BOX), (2, pb(200.0, 30.0, 280.0, 110.0))];
+    let mut direct = FlowTracker::new(FlowConfig::default());
+    let mut opencv = FlowTracker::new(FlowConfig::default()).with_opencv_grey_conversion();
+    for data in [&a, &b, &a] {
+        let f = GreyOrRgbImage::Rgb { width: W, height: H, data };
+        assert_eq!(direct.track(&f, &boxes), opencv.track(&f, &boxes));
+    }
+    assert_eq!(
+        direct.track(&GreyOrRgbImage::Rgb { width: W, height: H, data: &b }, &boxes).measurements.len(),
+        2
+    );
+}
+
+#[test]
 fn empty_tiny_and_malformed_frames_skip_everything_without_panicking() {
     let mut t = FlowTracker::new(FlowConfig::default());
     let boxes = [(1, BOX)];
