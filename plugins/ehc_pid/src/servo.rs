@@ -19,15 +19,19 @@
 //! limits; when the target is missing from a frame the loops coast (decay to zero) and the
 //! command says so.
 //!
-//! Tuning (on the simulator, `tests/herding.rs` and `ehc sim`): the loops act on metres and
-//! radians, so gains are physical. Forward and lateral: a proportional gain `k_p` gives a
-//! first-order approach with time constant `1/k_p`; it must be slower than the drone's velocity
-//! response (0.8 s in `[sim.drone]`) to avoid oscillation, so `k_p = 0.6 /s` (τ ≈ 1.7 s), with a
-//! small integral (0.05 /s²) against a steadily walking target that feed-forward misses, and a
-//! derivative of 0.2 s filtered at 0.3 s to damp the approach. Yaw: `k_p = 1.5 /s` (τ ≈ 0.7 s,
-//! faster than the lateral loop so the target stays in view while the drone moves). Gains were
-//! raised until the step response (a target appearing 30° off the nose, 10 m beyond stand-off)
-//! overshot, then halved (the Ziegler–Nichols-style margin of Åström & Hägglund 2006, §6).
+//! Tuning (on the simulator). The loops act on metres and radians, so gains are physical. A
+//! proportional gain `k_p` gives a first-order approach with time constant `1/k_p`, which must be
+//! slower than the drone's velocity response (0.8 s in `[sim.drone]`) to stay well damped:
+//! forward `k_p = 0.6 /s` (τ ≈ 1.7 s) with a small integral (0.05 /s²) for a target walking
+//! steadily, and a derivative of 0.1–0.2 s filtered at 0.3 s to damp the approach; yaw
+//! `k_p = 1.5 /s` (τ ≈ 0.7 s, faster than the translation so the target stays in view). The
+//! step response on an ideal vehicle (target 30° off the nose, 12 m beyond the stand-off)
+//! settles with under 1.5 m of overshoot (`the_loops_centre_the_target_at_the_standoff`). The
+//! gains were then compared on 20-run campaigns of the default scenario by the mean distance
+//! from the ideal stand-off point: stiffer loops (forward 1.0, lateral 0.8, orbit 1.0 /s) gave
+//! 2.50 m against 2.45 m, more integral action (0.15 / 0.1) 3.13 m, so the defaults stayed; the
+//! error was dominated by what the camera saw of the herd, fixed by the gimbal's pitch
+//! (`configs/default.toml`).
 use bevy::prelude::*;
 use ehc_core::config::{Validate, Validator};
 use ehc_core::prelude::*;
