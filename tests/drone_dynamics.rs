@@ -199,3 +199,43 @@ position_m = [0.0, 0.0, 30.0]
     assert!(used > 0.9, "used only {:.0}% for {flown_km:.1} km", 100.0 * used);
     assert!(flown_km > 5.9, "flew {flown_km:.1} km");
 }
+
+/// In a strong steady wind the drone still settles on its waypoints, downwind and upwind: the
+/// inner loop's integrator must not stop short of the velocity error holding station takes
+/// (campaign runs at 7.5 m/s once hovered 2 m from home until the battery ran out).
+#[test]
+fn settles_on_waypoints_in_an_eight_metre_per_second_wind() {
+    for (tag, wind) in [("east", "[8.0, 0.0, 0.0]"), ("north", "[0.0, -8.0, 0.0]")] {
+        let cfg = config_from(
+            &format!("wind-{tag}"),
+            &format!(
+                "
+[scenario]
+name = 'wind'
+description = 'hold in a strong wind'
+duration_s = 300.0
+[sim.wind]
+steady_m_s = {wind}
+gust_std_m_s = 0.0
+[mission]
+mode = 'waypoints'
+[[mission.waypoints]]
+position_m = [-20.0, -15.0, 20.0]
+hold_s = 1.0
+[[mission.waypoints]]
+position_m = [150.0, 100.0, 20.0]
+hold_s = 1.0
+[[mission.waypoints]]
+position_m = [-20.0, -15.0, 20.0]
+hold_s = 1.0
+"
+            ),
+        );
+        let mut sim = Simulation::new(&cfg);
+        while sim.time_s() < 200.0 && !sim.app.world().resource::<ehc_mission::ScriptedMission>().complete {
+            sim.step();
+        }
+        let m = sim.app.world().resource::<ehc_mission::ScriptedMission>();
+        assert!(m.complete, "{tag} wind: stuck at waypoint {} at {:?}", m.current, sim.truth().drone.position_m);
+    }
+}

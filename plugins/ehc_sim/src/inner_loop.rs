@@ -23,8 +23,9 @@ use ehc_core::messages::VelocityCommand;
 
 use crate::config::DroneConfig;
 
-/// The velocity integrator only runs when the error is below this, m/s.
-const INTEGRATE_BELOW_M_S: f32 = 1.0;
+/// The velocity integrator only runs when the error is below this, m/s (see `step`: above the
+/// 1.2 m/s that holding against 8 m/s of wind takes).
+const INTEGRATE_BELOW_M_S: f32 = 2.0;
 
 /// Time constant with which the velocity integral decays while the error is large, seconds.
 const INTEGRAL_BLEED_S: f32 = 2.0;
@@ -101,10 +102,11 @@ impl InnerLoop {
         let a_horizontal_max = GRAVITY_M_S2 * tilt_max.tan();
         let integral_limit = a_horizontal_max / c.velocity_integral_gain.max(1e-3) * 0.5;
         // Conditional integration (anti-windup): only near the setpoint, so a velocity step does
-        // not wind the integrator up and overshoot; far from it the P term dominates anyway.
-        // Far from it the integral bleeds off (time constant INTEGRAL_BLEED_S): a frozen integral
-        // could otherwise balance the P term of a large error and park the drone short of its
-        // setpoint (wound up against a headwind, then asked to go the other way).
+        // not wind the integrator up and overshoot; far from it the P term dominates anyway, and
+        // the integral bleeds off (time constant INTEGRAL_BLEED_S) so that a stale one cannot
+        // balance the P term of a large error. The band must exceed the velocity error that the
+        // P term alone needs to hold the drone against the strongest wind it meets (τ·drag/m:
+        // 1.2 m/s at 8 m/s of wind), or it parks short of its setpoint in the wind.
         if error.length() < INTEGRATE_BELOW_M_S {
             self.integral = (self.integral + error * dt_s).clamp_length_max(integral_limit);
         } else {
