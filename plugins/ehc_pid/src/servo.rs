@@ -15,7 +15,10 @@
 //! The forward loop drives the fused range `R = (1 − w)·R_y + w·R_A` (`w = area_weight`) to the
 //! stand-off distance: range from the box's row is precise when the ground is flat, range from
 //! its area is independent of the ground but changes by about two with the elephant's pose
-//! (side-on vs head-on), hence its small weight. Each loop is a [`Pid`] with derivative on the measurement, clamping anti-windup, output and rate
+//! (side-on vs head-on), hence its small weight, and `a` is learnt: it starts at
+//! `target_area_m2` and follows the area the row's range implies with time constant
+//! `area_learning_s`, so a tail-on elephant does not read as farther away than it is while the
+//! area still answers quickly to a change of range. Each loop is a [`Pid`] with derivative on the measurement, clamping anti-windup, output and rate
 //! limits; when the target is missing from a frame the loops coast (decay to zero) and the
 //! command says so.
 //!
@@ -55,6 +58,9 @@ pub struct ServoConfig {
     pub target_area_m2: f32,
     /// Weight of the range from the box area in the fused range, 0..1.
     pub area_weight: f32,
+    /// Time constant with which the target's apparent area is learnt from the row's range,
+    /// seconds.
+    pub area_learning_s: f32,
     /// Without a fresh sighting for this long the loops coast, seconds.
     pub hold_last_s: f32,
 }
@@ -67,6 +73,7 @@ impl Validate for ServoConfig {
         v.range("target_height_m", self.target_height_m.into(), 0.0, 10.0);
         v.range("target_area_m2", self.target_area_m2.into(), 0.1, 100.0);
         v.range("area_weight", self.area_weight.into(), 0.0, 1.0);
+        v.range("area_learning_s", self.area_learning_s.into(), 0.1, 600.0);
         v.range("hold_last_s", self.hold_last_s.into(), 0.0, 10.0);
     }
 }
@@ -98,6 +105,8 @@ pub struct ServoErrors {
     pub range_m: f32,
     /// The target's centre on the ground plane at `target_height_m`, ENU metres.
     pub target_m: Vec3,
+    /// The target's apparent area that the row's range implies, m².
+    pub area_from_row_m2: f32,
 }
 
 /// The servo's output, every control step while it has a goal. `Control`.
@@ -130,6 +139,7 @@ pub struct VisualServo {
     last_seen_s: Option<f64>,
     last_update_s: Option<f64>,
     tracks_seen: usize,
+    apparent_area_m2: f32,
 }
 
 impl VisualServo {
@@ -139,11 +149,12 @@ impl VisualServo {
             yaw: Pid::new(config.yaw),
             lateral: Pid::new(config.lateral),
             forward: Pid::new(config.forward),
-            config,
             last_errors: None,
             last_seen_s: None,
             last_update_s: None,
             tracks_seen: 0,
+            apparent_area_m2: config.target_area_m2,
+            config,
         }
     }
 
@@ -180,8 +191,10 @@ impl VisualServo {
         let compass = offset.x.atan2(offset.y);
         let bearing = wrap(compass - state.heading_rad);
         let drop = eye.z - c.target_height_m;
-        let slant = camera.focal_px * (c.target_area_m2 / area.max(1.0)).sqrt();
+        let slant = camera.focal_px * (self.apparent_area_m2 / area.max(1.0)).sqrt();
         let range_from_area = (slant * slant - drop * drop).max(0.0).sqrt();
+        let slant_from_row = (range_from_row * range_from_row + drop * drop).sqrt();
+        let area_from_row = area * (slant_from_row / camera.focal_px).powi(2);
         let range = (1.0 - c.area_weight) * range_from_row + c.area_weight * range_from_area;
         let all_finite = [bearing, range_from_row, range_from_area].iter().all(|v| v.is_finite());
         all_finite.then_some(ServoErrors {
@@ -190,7 +203,13 @@ impl VisualServo {
             range_from_area_m: range_from_area,
             range_m: range,
             target_m: target,
+            area_from_row_m2: area_from_row,
         })
+    }
+
+    /// The apparent area the range from the box area assumes now, m².
+    pub fn apparent_area_m2(&self) -> f32 {
+        self.apparent_area_m2
     }
 
     /// One step at `now_s` with this frame's `errors` (`None`: the target was not in a frame
@@ -201,6 +220,10 @@ impl VisualServo {
         if let Some(e) = errors {
             self.last_errors = Some(e);
             self.last_seen_s = Some(now_s);
+            if dt > 0.0 && e.area_from_row_m2.is_finite() {
+                let a = dt / (self.config.area_learning_s + dt);
+                self.apparent_area_m2 += (e.area_from_row_m2.clamp(0.1, 100.0) - self.apparent_area_m2) * a;
+            }
         }
         let fresh = self.last_seen_s.is_some_and(|t| now_s - t <= f64::from(self.config.hold_last_s));
         match (fresh, self.last_errors) {
@@ -320,6 +343,7 @@ mod tests {
             target_height_m: 1.3,
             target_area_m2: 6.0,
             area_weight: 0.2,
+            area_learning_s: 10.0,
             hold_last_s: 0.5,
         }
     }
