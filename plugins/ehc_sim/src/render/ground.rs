@@ -3,7 +3,9 @@
 //! tiled crop-row texture for the farm, a mask of the protected area, and a low-frequency
 //! world-scale modulation that hides the tiles' period. Every texture has a mip chain; the
 //! renderer picks a level per image row from the ground-sample distance, so the texture does not
-//! alias (shimmer) as the camera moves: shimmering destroys optical flow.
+//! alias (shimmer) as the camera moves: shimmering destroys optical flow. Texels are packed RGB
+//! bytes in a `u32`; a bilinear sample ([`Level::sample`]) is integer arithmetic on them with
+//! 8-bit weights, the modulation's gain folded into the weights.
 use bevy::math::Vec2;
 use ehc_core::world::ProtectedArea;
 use rand::Rng;
@@ -18,7 +20,7 @@ use rand_chacha::ChaCha8Rng;
 #[derive(Debug, Clone)]
 pub struct MipTexture {
     /// Level 0 first; level `k` is `side >> k` texels wide; Morton order.
-    pub levels: Vec<Vec<u32>>,
+    levels: Vec<Vec<u32>>,
     /// Side of level 0, texels.
     pub side: u32,
     /// `spread[x]`: the bits of `x` spread to the even bit positions.
@@ -46,8 +48,72 @@ pub fn channel(t: u32, c: u32) -> f32 {
     ((t >> (8 * c)) & 0xff) as f32
 }
 
+/// `Σ tᵢ·wᵢ / 256` on each 8-bit channel of four packed texels, weights summing to ≤ 256: red
+/// and blue in one multiply, green in another (no 16-bit lane overflows: 255 · 256 < 2¹⁶).
+/// [`Level::sample`] and its AVX2 twin in `crate::render` compute exactly this.
+#[inline(always)]
+pub fn weigh_packed(t: [u32; 4], w: [u32; 4]) -> u32 {
+    let (mut rb, mut g) = (0u32, 0u32);
+    for (t, w) in t.into_iter().zip(w) {
+        rb += (t & 0x00FF_00FF) * w;
+        g += ((t >> 8) & 0x00FF_00FF) * w;
+    }
+    ((rb >> 8) & 0x00FF_00FF) | (g & 0xFF00_FF00)
+}
+
+/// The bilinear weights of texels `(x0, y0)`, `(x1, y0)`, `(x0, y1)`, `(x1, y1)` for 8-bit
+/// fractions `wu`, `wv` (0..=255), summing to `gain` (≤ 256).
+#[inline(always)]
+pub fn bilinear_weights(wu: u32, wv: u32, gain: u32) -> [u32; 4] {
+    let bottom = (wv * gain) >> 8;
+    let top = gain - bottom;
+    let w10 = (wu * top) >> 8;
+    let w11 = (wu * bottom) >> 8;
+    [top - w10, w10, bottom - w11, w11]
+}
+
+/// One mip level, as the span sampler wants it.
+#[derive(Clone, Copy)]
+pub struct Level<'a> {
+    /// Texels, Morton order; `(mask + 1)²` of them.
+    pub(crate) tex: &'a [u32],
+    /// `spread` of level 0, at least `mask + 1` long.
+    pub(crate) spread: &'a [u32],
+    /// Side − 1.
+    pub(crate) mask: u32,
+}
+
+impl Level<'_> {
+    /// Side − 1, texels (coordinates wrap with it).
+    pub fn mask(&self) -> u32 {
+        self.mask
+    }
+
+    /// Bilinear sample at texel coordinates `(u, v)` in 16.16 fixed point (texel centres at
+    /// `k + 0.5`, so the caller subtracts half a texel; wrapping), times `gain / 256`
+    /// (`gain` ≤ 256), as packed RGB bytes. The weights have 8 bits, as a GPU's texture units.
+    #[inline(always)]
+    pub fn sample(&self, u: u32, v: u32, gain: u32) -> u32 {
+        let m = self.mask;
+        let (x0, y0) = ((u >> 16) & m, (v >> 16) & m);
+        let (x1, y1) = ((x0 + 1) & m, (y0 + 1) & m);
+        let w = bilinear_weights((u >> 8) & 0xFF, (v >> 8) & 0xFF, gain);
+        debug_assert!(self.spread.len() > m as usize && self.tex.len() == (m as usize + 1).pow(2));
+        // SAFETY: x0, x1, y0, y1 are masked to 0..=m < spread.len(), and interleaving two
+        // coordinates ≤ m gives an index below (m + 1)² = tex.len() (checked in `level`).
+        unsafe {
+            let spread = |k: u32| *self.spread.get_unchecked(k as usize);
+            let (sx0, sx1) = (spread(x0), spread(x1));
+            let (sy0, sy1) = (spread(y0) << 1, spread(y1) << 1);
+            let at = |i: u32| *self.tex.get_unchecked(i as usize);
+            weigh_packed([at(sx0 | sy0), at(sx1 | sy0), at(sx0 | sy1), at(sx1 | sy1)], w)
+        }
+    }
+}
+
 impl MipTexture {
-    /// The texture with row-major `level0` (side × side) and its box-filtered mips down to 1 × 1.
+    /// The texture with row-major `level0` (side × side, packed RGB) and its box-filtered mips
+    /// down to 1 × 1.
     pub fn new(level0: Vec<u32>, side: u32) -> Self {
         assert!(side.is_power_of_two() && level0.len() == (side * side) as usize);
         let mut rows = vec![level0];
@@ -95,6 +161,14 @@ impl MipTexture {
         self.levels[level][(self.spread[x as usize] | (self.spread[y as usize] << 1)) as usize]
     }
 
+    /// Level `level` for [`Level::sample`].
+    pub fn level(&self, level: usize) -> Level<'_> {
+        let side = self.side >> level;
+        let tex = &self.levels[level];
+        assert!(tex.len() == (side * side) as usize && self.spread.len() >= side as usize);
+        Level { tex, spread: &self.spread[..side as usize], mask: side - 1 }
+    }
+
     /// Bilinear sample of `level` at texel coordinates `(u, v)` of that level (wrapping), RGB.
     #[inline(always)]
     pub fn bilinear(&self, level: usize, u: f32, v: f32) -> [f32; 3] {
@@ -118,33 +192,6 @@ impl MipTexture {
         out
     }
 
-    /// Bilinear sample of `level` at texel coordinates `(u, v)` of that level (wrapping), on
-    /// packed texels with 8-bit weights (two channels per multiply): the renderer's hot path.
-    #[inline(always)]
-    pub fn bilinear_packed(&self, level: usize, u: f32, v: f32) -> u32 {
-        let tex = &self.levels[level];
-        let mask = (self.side >> level) as i32 - 1;
-        let fu = floor_i32(u * 256.0 - 128.0);
-        let fv = floor_i32(v * 256.0 - 128.0);
-        let (wu, wv) = ((fu & 255) as u32, (fv & 255) as u32);
-        let (x0, y0) = ((fu >> 8) & mask, (fv >> 8) & mask);
-        let (x1, y1) = ((x0 + 1) & mask, (y0 + 1) & mask);
-        debug_assert!(
-            self.spread.len() >= (mask + 1) as usize && tex.len() == ((mask + 1) * (mask + 1)) as usize
-        );
-        // SAFETY: x0, x1, y0, y1 are masked to 0..side_level ≤ spread.len(), and interleaving
-        // two coordinates below side_level gives an index below side_level² = tex.len().
-        unsafe {
-            let spread = |k: i32| *self.spread.get_unchecked(k as usize);
-            let (sx0, sx1) = (spread(x0), spread(x1));
-            let (sy0, sy1) = (spread(y0) << 1, spread(y1) << 1);
-            let at = |i: u32| *tex.get_unchecked(i as usize);
-            let top = lerp_packed(at(sx0 | sy0), at(sx1 | sy0), wu);
-            let bottom = lerp_packed(at(sx0 | sy1), at(sx1 | sy1), wu);
-            lerp_packed(top, bottom, wv)
-        }
-    }
-
     /// Number of mip levels.
     pub fn level_count(&self) -> usize {
         self.levels.len()
@@ -156,15 +203,6 @@ impl MipTexture {
 pub fn floor_i32(x: f32) -> i32 {
     let i = x as i32;
     i - i32::from((i as f32) > x)
-}
-
-/// `a + (b − a)·w/256` on each 8-bit channel of packed texels, `w` in 0..=256.
-#[inline(always)]
-pub fn lerp_packed(a: u32, b: u32, w: u32) -> u32 {
-    let iw = 256 - w;
-    let rb = (((a & 0x00FF_00FF) * iw + (b & 0x00FF_00FF) * w) >> 8) & 0x00FF_00FF;
-    let g = ((((a >> 8) & 0x00FF_00FF) * iw + ((b >> 8) & 0x00FF_00FF) * w) >> 8) & 0x00FF_00FF;
-    rb | (g << 8)
 }
 
 /// Each 8-bit channel of `t` times `gain/256`, `gain` in 0..=256.
@@ -483,7 +521,7 @@ mod tests {
             2,
         );
         assert_eq!(t.level_count(), 2);
-        assert_eq!(t.levels[1][0], pack([50.0, 50.0, 50.0]));
+        assert_eq!(t.texel(1, 0, 0), pack([50.0, 50.0, 50.0]));
         assert_eq!(t.texel(0, 1, 0), pack([100.0, 100.0, 0.0]));
         assert_eq!(t.texel(0, 0, 1), 0);
         assert_eq!((spread_bits(0b101), spread_bits(0b11)), (0b10001, 0b101));

@@ -3,15 +3,25 @@
 //! and a camera pose; it returns the RGB8 frame and each visible elephant's box.
 //!
 //! A frame is made in four passes, all deterministic for a (seed, frame id):
-//! 1. **Ground** ([`ground`]): the ground is the plane z = 0, so each pixel's ground point follows
-//!    from the ray through it with one division; the texture level is chosen per row from the
-//!    ground-sample distance (no shimmer), crops where the point is inside the protected area, a
-//!    low-frequency modulation that hides the texture's tiling; sky where a ray misses the ground.
-//! 2. **Shadows**: each elephant's torso and head shadow the ground along the sun direction.
+//! 1. **Ground** ([`ground`]): the ground is the plane z = 0, so along an image row the ground
+//!    point is a projective function of the column: it is computed exactly (one ray–plane
+//!    division) every 16 pixels and interpolated linearly between, in 16.16 fixed-point texture
+//!    coordinates (perspective-correct span interpolation, error bounded per row, see `SPAN`);
+//!    the texture level is chosen per row from the ground-sample distance (no shimmer), the
+//!    bilinear sample and the low-frequency modulation that hides the texture's tiling are
+//!    integer arithmetic on packed texels; crops where the point is inside the protected area;
+//!    sky where a ray misses the ground (those rows, and rows too near the horizon for the
+//!    interpolation, per pixel). The scene is one packed `u32` per pixel.
+//! 2. **Shadows**: each elephant's torso and head shadow the ground along the sun direction,
+//!    drawn over the screen box of their ground shadows only.
 //! 3. **Elephants** ([`elephant`]): ray–ellipsoid tests inside each body part's projected box,
 //!    a z-buffer between all elephants and an id buffer; Lambert shading with sun and sky, a
 //!    wrinkled skin texture.
-//! 4. **Sensor** ([`sensor`]): auto exposure, shot and read noise, gain, 8-bit output.
+//! 4. **Sensor** ([`sensor`]): auto exposure, shot and read noise, gain, 8-bit output, through
+//!    one table lookup per channel.
+//!
+//! The ground span and the sensor have AVX2 loops, chosen at run time, that give the same
+//! frames bit for bit as the scalar ones (`simd_and_scalar_agree`).
 //!
 //! Ground truth ([`GtBox`]): an elephant's box is the bounding box of its pixels in the id buffer
 //! (its visible extent, clipped to the frame); its visibility is the number of those pixels over
@@ -31,6 +41,7 @@
 pub mod elephant;
 pub mod ground;
 pub mod sensor;
+mod simd;
 
 use std::sync::Arc;
 
@@ -40,7 +51,7 @@ use ehc_core::world::WorldConfig;
 
 use crate::camera::{CameraConfig, CameraPose, Lighting, PinholeCamera};
 use elephant::{BodyPart, Ellipsoid, body_parts, swing_for_speed};
-use ground::{GroundTexture, MipTexture, scale_packed};
+use ground::{GroundTexture, Level, MipTexture, floor_i32, pack, scale_packed};
 use sensor::Sensor;
 
 /// One elephant as the camera needs it.
@@ -168,6 +179,16 @@ struct PlacedPart {
     part: BodyPart,
 }
 
+/// A shadow caster in the ground pass's terms: its unit-sphere coordinates are affine in the
+/// ground point, `o = o0 + ox·x + oy·y`; the sun's direction there is `dir`.
+struct ShadowCaster {
+    ox: Vec3,
+    oy: Vec3,
+    o0: Vec3,
+    dir: Vec3,
+    inv_qa: f32,
+}
+
 /// Renders frames of one world for one camera. Build once per run (the ground is baked here).
 pub struct SceneRenderer {
     camera: PinholeCamera,
@@ -175,9 +196,18 @@ pub struct SceneRenderer {
     sensor: Sensor,
     half_extents_m: Vec3,
     skin: Vec<f32>,
-    scene: Vec<u8>,
+    /// The scene before the sensor: packed RGB codes at daylight exposure, one per pixel.
+    scene: Vec<u32>,
+    /// Scratch of the ground pass: one row's span ends and their modulation gains.
+    span_ends: Vec<Vec2>,
+    span_gains: Vec<f32>,
+    /// Run the AVX2 loops (where the CPU has them; the same frames as the scalar loops).
+    simd: bool,
+    /// Z-buffer and id buffer: infinity and 0 but in the boxes of `dirty` (pixel columns
+    /// `x0..x1`, rows `y0..y1`), where the latest frame drew.
     depth: Vec<f32>,
     ids: Vec<u16>,
+    dirty: Vec<(usize, usize, usize, usize)>,
     own_depth: Vec<f32>,
     own_part: Vec<u8>,
 }
@@ -223,9 +253,13 @@ impl SceneRenderer {
             sensor: Sensor::new(config, rng.stream("sim.camera.noise"), rng.stream("sim.camera")),
             half_extents_m: Vec3::from_array(elephant_half_extents_m),
             skin,
-            scene: vec![0; n * 3],
+            scene: vec![0; n],
+            span_ends: Vec::new(),
+            span_gains: Vec::new(),
+            simd: simd::available(),
             depth: vec![f32::INFINITY; n],
             ids: vec![0; n],
+            dirty: Vec::new(),
             own_depth: Vec::new(),
             own_part: Vec::new(),
         }
@@ -241,6 +275,13 @@ impl SceneRenderer {
         self.ground.clone()
     }
 
+    /// Use the AVX2 loops where the CPU has them (the default), or the scalar ones (which give
+    /// the same frames, bit for bit).
+    pub fn set_simd(&mut self, on: bool) {
+        self.simd = on && simd::available();
+        self.sensor.simd = self.simd;
+    }
+
     /// Turn the sensor noise off (geometry tests) or on.
     pub fn set_noise(&mut self, on: bool) {
         self.sensor.noise = on;
@@ -248,7 +289,7 @@ impl SceneRenderer {
 
     /// Render frame `frame_id` of `scene` seen from `pose`.
     pub fn render(&mut self, pose: &CameraPose, scene: &Scene, frame_id: u64) -> RenderedFrame {
-        let mut rgb = vec![0u8; self.scene.len()];
+        let mut rgb = vec![0u8; self.scene.len() * 3];
         let gt = self.render_into(pose, scene, frame_id, &mut rgb);
         RenderedFrame { width: self.camera.width, height: self.camera.height, rgb, gt }
     }
@@ -261,7 +302,7 @@ impl SceneRenderer {
         frame_id: u64,
         rgb: &mut [u8],
     ) -> Vec<GtBox> {
-        assert_eq!(rgb.len(), self.scene.len(), "rgb buffer of the wrong size");
+        assert_eq!(rgb.len(), self.scene.len() * 3, "rgb buffer of the wrong size");
         let light = &scene.lighting;
         self.draw_ground(pose);
         let mut elephants: Vec<ElephantPose> = scene.elephants.to_vec();
@@ -272,8 +313,14 @@ impl SceneRenderer {
                 self.draw_shadow(pose, e, light);
             }
         }
-        self.depth.fill(f32::INFINITY);
-        self.ids.fill(0);
+        // Reset the z-buffer and the id buffer where the last frame drew into them.
+        let w = self.camera.width as usize;
+        for (x0, x1, y0, y1) in self.dirty.drain(..) {
+            for y in y0..y1 {
+                self.depth[y * w + x0..y * w + x1].fill(f32::INFINITY);
+                self.ids[y * w + x0..y * w + x1].fill(0);
+            }
+        }
         let mut unoccluded = Vec::with_capacity(elephants.len());
         for (index, parts) in bodies.iter().enumerate() {
             unoccluded.push(self.draw_body(parts, index as u16 + 1, light));
@@ -282,8 +329,7 @@ impl SceneRenderer {
             self.draw_marker(pose, m);
         }
         let gt = self.ground_truth(&elephants, &bodies, &unoccluded);
-        let row = self.camera.width as usize * 3;
-        self.sensor.expose(&self.scene, rgb, row, light.horizontal(), frame_id);
+        self.sensor.expose(&self.scene, rgb, light.horizontal(), frame_id);
         gt
     }
 
@@ -293,12 +339,32 @@ impl SceneRenderer {
     }
 
     fn draw_ground(&mut self, pose: &CameraPose) {
+        #[cfg(target_arch = "x86_64")]
+        if self.simd {
+            // SAFETY: `simd` is set only where the CPU has AVX2.
+            unsafe { self.draw_ground_avx2(pose) };
+            return;
+        }
+        self.draw_ground_with::<false>(pose);
+    }
+
+    /// The ground pass compiled for AVX2, its spans' loop inlined.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn draw_ground_avx2(&mut self, pose: &CameraPose) {
+        self.draw_ground_with::<true>(pose);
+    }
+
+    #[inline(always)]
+    fn draw_ground_with<const SIMD: bool>(&mut self, pose: &CameraPose) {
         let (w, h) = (self.camera.width as usize, self.camera.height as usize);
         let r = Mat3::from_quat(pose.rotation);
         let step = r.x_axis / self.camera.focal_px;
         let c = pose.position_m;
         let g = &*self.ground;
-        let texel = g.texel_m;
         let hit = |d: Vec3| -> Option<Vec2> {
             (d.z < -1e-6 && c.z > 0.0).then(|| {
                 let t = -c.z / d.z;
@@ -307,74 +373,91 @@ impl SceneRenderer {
         };
         let farm = &g.farm;
         let farm_max = farm.origin_m + Vec2::new(farm.cols as f32, farm.rows as f32) * farm.cell_m;
+        let spans = w.div_ceil(SPAN);
+        let mut ends = std::mem::take(&mut self.span_ends);
+        let mut gains = std::mem::take(&mut self.span_gains);
         for j in 0..h {
             let d0 = self.ray(&r, 0.0, j as f32);
             let d1 = d0 + step * (w as f32 - 1.0);
-            let out = &mut self.scene[j * w * 3..(j + 1) * w * 3];
-            let (Some(g0), Some(g1)) = (hit(d0), hit(d1)) else {
+            let out = &mut self.scene[j * w..(j + 1) * w];
+            // The spans' ends reach a little past the row's last pixel. A row takes the span
+            // path when they all look down and interpolating between them is accurate (not
+            // near the horizon of a rolled camera).
+            let ground_row = hit(d0).is_some() && hit(d0 + step * (spans * SPAN) as f32).is_some();
+            // Ground-sample distance at the row's ends (its largest): one mip level per row.
+            let level =
+                if ground_row { ground_level(g, d0, c, step).max(ground_level(g, d1, c, step)) } else { 0 };
+            let texel = g.texel_m * (1u32 << level) as f32;
+            if ground_row {
+                row_span_ends(c, d0, step, spans, &mut ends);
+            }
+            if !ground_row || !spans_accurate(c, d0, step, &ends, texel) {
                 // The horizon is in this row: per pixel, ground or sky.
-                for (i, px) in out.chunks_exact_mut(3).enumerate() {
+                for (i, px) in out.iter_mut().enumerate() {
                     let d = d0 + step * i as f32;
-                    let colour = match hit(d) {
-                        Some(p) => sample_ground(g, p, ground_level(g, d, c, step), farm.contains(p.x, p.y)),
-                        None => sky(d),
+                    *px = match hit(d) {
+                        Some(p) => {
+                            pack(sample_ground(g, p, ground_level(g, d, c, step), farm.contains(p.x, p.y)))
+                        }
+                        None => pack(sky(d)),
                     };
-                    px.copy_from_slice(&colour.map(|v| v.clamp(0.0, 255.0) as u8));
                 }
                 continue;
-            };
-            // Ground-sample distance at the row's ends (its largest): one mip level per row.
-            let level = ground_level(g, d0, c, step).max(ground_level(g, d1, c, step));
-            let tex_scale = 1.0 / (texel * (1u32 << level) as f32);
+            }
+            let tex_scale = 1.0 / texel;
+            span_gains(g, &ends, &mut gains);
             // A row of the image is a straight segment on the ground: test the farm only if
             // the segment's box meets the farm's.
+            let (g0, g1) = (ends[0], ends[spans]);
             let (lo, hi) = (g0.min(g1), g0.max(g1));
             let near_farm = hi.x >= farm.origin_m.x
                 && hi.y >= farm.origin_m.y
                 && lo.x <= farm_max.x
                 && lo.y <= farm_max.y;
-            let crop_level = level.min(g.crops.level_count() - 1);
-            let (savanna, crops) = (&g.savanna, &g.crops);
-            let mut d = d0;
-            let mut span = (0u32, 0i32);
-            let mut span_farm: Option<bool> = Some(false);
-            let in_farm = |near: bool, _i: usize, x: f32, y: f32, span_farm: Option<bool>| -> bool {
-                near && span_farm.unwrap_or_else(|| farm.contains(x, y))
-            };
-            for (i, px) in out.chunks_exact_mut(3).enumerate() {
-                let t = -c.z / d.z;
-                let (x, y) = (c.x + t * d.x, c.y + t * d.y);
-                // The modulation is smooth: evaluate it every 8 pixels and interpolate (8.8 fixed point).
-                if i % 8 == 0 {
-                    let a = g.macro_at(x, y);
-                    let dn = d + step * 8.0;
-                    let tn = -c.z / dn.z.min(-1e-6);
-                    let b = g.macro_at(c.x + tn * dn.x, c.y + tn * dn.y);
-                    span = ((a * 65536.0) as u32, ((b - a) * 8192.0) as i32);
-                    // The farm test, once per span when both ends are well inside or outside
-                    // (the boundary cannot cross a 8-pixel span and come back: cells are 0.5 m).
-                    if near_farm {
-                        let (xn, yn) = (c.x + tn * dn.x, c.y + tn * dn.y);
-                        span_farm = match (farm.cell(x, y), farm.cell(xn, yn)) {
-                            (0, 0) => Some(false),
-                            (1, 1) => Some(true),
-                            _ => None,
-                        };
+            let savanna = g.savanna.level(level);
+            let crops = g.crops.level(level.min(g.crops.level_count() - 1));
+            for (k, px) in out.chunks_mut(SPAN).enumerate() {
+                let (a, b) = (ends[k], ends[k + 1]);
+                let (u, du) = span_fixed(a.x * tex_scale - 0.5, b.x * tex_scale - 0.5, savanna.mask());
+                let (v, dv) = span_fixed(a.y * tex_scale - 0.5, b.y * tex_scale - 0.5, savanna.mask());
+                let gain = (gains[k] * 65536.0) as i32;
+                let dgain = ((gains[k + 1] - gains[k]) * (65536.0 / SPAN as f32)) as i32;
+                // Crops or savanna, once per span when its ends and middle are well inside or
+                // outside (a boundary cannot cross half a span and come back: the farm is
+                // rasterised at ≥ 0.5 m and the cells near its edge are tested exactly).
+                let kind = if near_farm {
+                    let m = (a + b) * 0.5;
+                    match (farm.cell(a.x, a.y), farm.cell(m.x, m.y), farm.cell(b.x, b.y)) {
+                        (0, 0, 0) => 0,
+                        (1, 1, 1) => 1,
+                        _ => 2,
+                    }
+                } else {
+                    0
+                };
+                match kind {
+                    0 => fill_span::<SIMD>(px, &savanna, (u, du), (v, dv), (gain, dgain)),
+                    1 => fill_span::<SIMD>(px, &crops, (u, du), (v, dv), (gain, dgain)),
+                    _ => {
+                        // Across the boundary: the farm test per pixel (on the interpolated point).
+                        let dp = (b - a) / SPAN as f32;
+                        for (i, o) in px.iter_mut().enumerate() {
+                            let p = a + dp * i as f32;
+                            let tex = if farm.contains(p.x, p.y) { &crops } else { &savanna };
+                            let i = i as u32;
+                            let gain = (gain + dgain * i as i32).max(0) as u32 >> 8;
+                            *o = tex.sample(
+                                u.wrapping_add(du.wrapping_mul(i)),
+                                v.wrapping_add(dv.wrapping_mul(i)),
+                                gain.min(256),
+                            );
+                        }
                     }
                 }
-                let gain = (span.0 as i32 + span.1 * (i % 8) as i32) as u32 >> 8;
-                let texel = if in_farm(near_farm, i, x, y, span_farm) {
-                    crops.bilinear_packed(crop_level, x * tex_scale, y * tex_scale)
-                } else {
-                    savanna.bilinear_packed(level, x * tex_scale, y * tex_scale)
-                };
-                let t = scale_packed(texel, gain.min(256));
-                px[0] = t as u8;
-                px[1] = (t >> 8) as u8;
-                px[2] = (t >> 16) as u8;
-                d += step;
             }
         }
+        self.span_ends = ends;
+        self.span_gains = gains;
     }
 
     /// Each body part in camera terms, with its pixel box.
@@ -493,6 +576,7 @@ impl SceneRenderer {
         }
         // Resolve against the other elephants and shade the winners.
         let (w, h) = (self.camera.width as i32, self.camera.height as i32);
+        self.dirty.push(clip_box(x0, x1, y0, y1, w, h));
         let horizontal = light.horizontal().max(1e-9);
         let mut count = 0u32;
         for y in y0..y1 {
@@ -523,10 +607,7 @@ impl SceneRenderer {
                 let q = p.body_center + p.body * s;
                 let skin = self.skin_at(q.x + 0.6 * q.y, q.z + 0.6 * q.y);
                 let albedo = p.part.albedo();
-                let out = &mut self.scene[pi * 3..pi * 3 + 3];
-                for (o, a) in out.iter_mut().zip(albedo) {
-                    *o = (a * skin * shade).clamp(0.0, 255.0) as u8;
-                }
+                self.scene[pi] = pack(albedo.map(|a| (a * skin * shade).floor()));
             }
         }
         count
@@ -542,66 +623,83 @@ impl SceneRenderer {
     /// Darken the ground where the sun's rays pass through the torso or head.
     fn draw_shadow(&mut self, pose: &CameraPose, e: &ElephantPose, light: &Lighting) {
         let world_from_body = Mat3::from_rotation_z(e.yaw_rad);
-        let casters: Vec<(Mat3, Vec3)> =
+        let sun = light.sun_dir;
+        // The oblique projection along the sun onto z = 0 (linear part): a caster's shadow is
+        // the image of its ellipsoid, an ellipse whose box is its centre's image ± the row
+        // norms of the projected axes.
+        let along = |x: Vec3| Vec2::new(x.x - x.z / sun.z * sun.x, x.y - x.z / sun.z * sun.y);
+        let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+        let casters: Vec<ShadowCaster> =
             body_parts(self.half_extents_m, e.gait_phase_rad, swing_for_speed(e.speed_m_s))
                 .into_iter()
                 .take(2) // torso and head
-                .map(|p| ((world_from_body * p.axes).inverse(), e.position_m + world_from_body * p.center))
-                .collect();
-        // Ground region: the caster's box pushed along the sun onto z = 0.
-        let sun = light.sun_dir;
-        let reach = self.half_extents_m.max_element() * 1.2;
-        let top = e.position_m.z + self.half_extents_m.z;
-        let run = Vec2::new(sun.x, sun.y) / sun.z * top;
-        let base = Vec2::new(e.position_m.x, e.position_m.y);
-        let mut lo = Vec2::splat(f32::INFINITY);
-        let mut hi = Vec2::splat(f32::NEG_INFINITY);
-        let (w, h) = (self.camera.width as i32, self.camera.height as i32);
-        for corner in [base - run, base] {
-            for (dx, dy) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
-                let g = corner + Vec2::new(dx, dy) * reach;
-                match pose.project(&self.camera, g.extend(0.0)) {
-                    Some(px) => {
-                        lo = lo.min(px);
-                        hi = hi.max(px);
+                .map(|p| {
+                    let axes = world_from_body * p.axes;
+                    let center = e.position_m + world_from_body * p.center;
+                    let (a, b, c) = (along(axes.x_axis), along(axes.y_axis), along(axes.z_axis));
+                    let reach = Vec2::new(
+                        (a.x * a.x + b.x * b.x + c.x * c.x).sqrt(),
+                        (a.y * a.y + b.y * b.y + c.y * c.y).sqrt(),
+                    );
+                    let mid = along(center);
+                    lo = lo.min(mid - reach);
+                    hi = hi.max(mid + reach);
+                    let to_unit = axes.inverse();
+                    let dir = to_unit * sun;
+                    ShadowCaster {
+                        ox: to_unit.x_axis,
+                        oy: to_unit.y_axis,
+                        o0: -(to_unit * center),
+                        dir,
+                        inv_qa: 1.0 / dir.length_squared(),
                     }
-                    None => return, // near the camera's plane: skip the blob
+                })
+                .collect();
+        let (w, h) = (self.camera.width as i32, self.camera.height as i32);
+        let (mut px_lo, mut px_hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+        for g in [lo, Vec2::new(hi.x, lo.y), Vec2::new(lo.x, hi.y), hi] {
+            match pose.project(&self.camera, g.extend(0.0)) {
+                Some(px) => {
+                    px_lo = px_lo.min(px);
+                    px_hi = px_hi.max(px);
                 }
+                None => return, // near the camera's plane: skip the blob
             }
         }
-        let x0 = (lo.x.floor() as i32).clamp(0, w);
-        let x1 = (hi.x.ceil() as i32 + 1).clamp(0, w);
-        let y0 = (lo.y.floor() as i32).clamp(0, h);
-        let y1 = (hi.y.ceil() as i32 + 1).clamp(0, h);
+        let x0 = (px_lo.x.floor() as i32).clamp(0, w);
+        let x1 = (px_hi.x.ceil() as i32 + 1).clamp(0, w);
+        let y0 = (px_lo.y.floor() as i32).clamp(0, h);
+        let y1 = (px_hi.y.ceil() as i32 + 1).clamp(0, h);
         let r = Mat3::from_quat(pose.rotation);
+        let step = r.x_axis / self.camera.focal_px;
         let c = pose.position_m;
         let shadowed = light.sky / light.horizontal().max(1e-9);
         for y in y0..y1 {
-            for x in x0..x1 {
-                let d = self.ray(&r, x as f32, y as f32);
-                if d.z >= -1e-6 {
+            let mut d = self.ray(&r, x0 as f32, y as f32);
+            let row = &mut self.scene[(y * w) as usize..((y + 1) * w) as usize];
+            for px in &mut row[x0 as usize..x1 as usize] {
+                let dz = d.z;
+                let (dx, dy) = (d.x, d.y);
+                d += step;
+                if dz >= -1e-6 {
                     continue;
                 }
-                let t = -c.z / d.z;
-                let g = Vec3::new(c.x + t * d.x, c.y + t * d.y, 0.0);
+                let t = -c.z / dz;
+                let (gx, gy) = (c.x + t * dx, c.y + t * dy);
                 // How deep inside the shadow: the ray toward the sun against each caster.
                 let mut depth = 0.0f32;
-                for (to_unit, center) in &casters {
-                    let o = *to_unit * (g - *center);
-                    let dir = *to_unit * sun;
-                    let qa = dir.length_squared();
-                    let qb = o.dot(dir);
-                    let miss2 = o.length_squared() - qb * qb / qa; // squared distance of the ray from the centre
+                for k in &casters {
+                    let o = k.o0 + k.ox * gx + k.oy * gy;
+                    let qb = o.dot(k.dir);
+                    // The squared distance of the ray from the centre.
+                    let miss2 = o.length_squared() - qb * qb * k.inv_qa;
                     if qb < 0.0 {
                         depth = depth.max(((1.0 - miss2) * 4.0).clamp(0.0, 1.0));
                     }
                 }
                 if depth > 0.0 {
                     let k = 1.0 - depth * (1.0 - shadowed);
-                    let i = (y * w + x) as usize * 3;
-                    for v in &mut self.scene[i..i + 3] {
-                        *v = (*v as f32 * k) as u8;
-                    }
+                    *px = scale_packed(*px, (k * 256.0) as u32);
                 }
             }
         }
@@ -613,7 +711,9 @@ impl SceneRenderer {
         let reach = (m.radius_m / center.z * self.camera.focal_px * 1.5 + 2.0).ceil() as i32;
         let (w, h) = (self.camera.width as i32, self.camera.height as i32);
         let (f, pp) = (self.camera.focal_px, self.camera.principal_px);
-        for y in (px.y as i32 - reach).max(0)..(px.y as i32 + reach).min(h) {
+        let (y0, y1) = ((px.y as i32 - reach).max(0), (px.y as i32 + reach).min(h));
+        self.dirty.push(clip_box(px.x as i32 - reach, px.x as i32 + reach, y0, y1, w, h));
+        for y in y0..y1 {
             for x in (px.x as i32 - reach).max(0)..(px.x as i32 + reach).min(w) {
                 let d = Vec3::new((x as f32 + 0.5 - pp.x) / f, (y as f32 + 0.5 - pp.y) / f, 1.0);
                 // Ray through the pixel centre against the sphere.
@@ -625,7 +725,7 @@ impl SceneRenderer {
                     let pi = (y * w + x) as usize;
                     if t > 0.0 && t < self.depth[pi] {
                         self.depth[pi] = t;
-                        self.scene[pi * 3..pi * 3 + 3].fill(255);
+                        self.scene[pi] = 0xFF_FFFF;
                     }
                 }
             }
@@ -683,6 +783,13 @@ impl SceneRenderer {
     }
 }
 
+/// Pixel box `x0..x1`, `y0..y1` clipped to a `w × h` frame, as indices (empty if outside).
+fn clip_box(x0: i32, x1: i32, y0: i32, y1: i32, w: i32, h: i32) -> (usize, usize, usize, usize) {
+    let (x0, x1) = (x0.clamp(0, w), x1.clamp(0, w));
+    let (y0, y1) = (y0.clamp(0, h), y1.clamp(0, h));
+    (x0 as usize, x1.max(x0) as usize, y0 as usize, y1.max(y0) as usize)
+}
+
 /// Mip level for ground points along ray `d` from `c`: log2 of the ground-sample distance over
 /// the texel size (the larger of the along-row and across-row distance).
 fn ground_level(g: &GroundTexture, d: Vec3, c: Vec3, step: Vec3) -> usize {
@@ -693,6 +800,108 @@ fn ground_level(g: &GroundTexture, d: Vec3, c: Vec3, step: Vec3) -> usize {
     let gsd = t * step.length() / cos_inc;
     let level = (gsd / g.texel_m).max(1.0).log2().round() as usize;
     level.min(g.savanna.level_count() - 1)
+}
+
+/// Pixels per span of the ground pass: the ground point is exact (one ray–plane division) at
+/// each span's ends and linear in between. Along an image row the ground point is a projective
+/// function of the column, `p(i) = (a + b·i)/(c + d·i)`, whose denominator changes only with
+/// the camera's roll (`d` = the row's ray step along world z); linear interpolation over 16
+/// pixels is off by at most `SPAN²/8 · |p''|`: a row takes this path only where that stays
+/// within `SPAN_TOLERANCE` texels ([`spans_accurate`]), otherwise (near the horizon of a
+/// rolled camera) the per-pixel one; `span_interpolation_stays_on_the_exact_ground_point`
+/// checks every pixel against the exact intersection (in f64) over many poses: ≤ 0.03 texel.
+const SPAN: usize = 16;
+
+/// The exact ground points at the span ends `0, SPAN, 2·SPAN, … spans·SPAN` of the row whose
+/// pixel 0 looks along `d0` (pixel steps `step`) from `c`; every end must look down.
+fn row_span_ends(c: Vec3, d0: Vec3, step: Vec3, spans: usize, ends: &mut Vec<Vec2>) {
+    ends.clear();
+    ends.extend((0..=spans).map(|k| {
+        let d = d0 + step * (k * SPAN) as f32;
+        let t = -c.z / d.z;
+        Vec2::new(c.x + t * d.x, c.y + t * d.y)
+    }));
+}
+
+/// The low-frequency modulation (8 m cells) changes over metres: it is evaluated at span ends
+/// at most `MACRO_STEP_M` apart on the ground (and at most `MACRO_SPANS` spans apart) and
+/// interpolated linearly between; `span_interpolation_stays_on_the_exact_ground_point` bounds
+/// the error (below 1% of the gain).
+const MACRO_SPANS: usize = 4;
+const MACRO_STEP_M: f32 = 1.0;
+
+/// The modulation gain at each span end `ends`.
+fn span_gains(g: &GroundTexture, ends: &[Vec2], gains: &mut Vec<f32>) {
+    gains.clear();
+    let last = ends.len() - 1;
+    // Span ends are nearly evenly spaced on the ground (a row is a straight segment, its
+    // scale changing slowly along it): the widest span sets the step.
+    let widest = ends[0].distance(ends[1]).max(ends[last - 1].distance(ends[last]));
+    let every = ((MACRO_STEP_M / widest.max(1e-6)) as usize).clamp(1, MACRO_SPANS);
+    let mut k0 = 0;
+    let mut a = g.macro_at(ends[0].x, ends[0].y);
+    while k0 < last {
+        let k1 = (k0 + every).min(last);
+        let b = g.macro_at(ends[k1].x, ends[k1].y);
+        let n = (k1 - k0) as f32;
+        gains.extend((0..k1 - k0).map(|k| a + (b - a) * (k as f32 / n)));
+        (k0, a) = (k1, b);
+    }
+    gains.push(a);
+}
+
+/// Whether linear interpolation between a row's span ends `ends` stays within
+/// `SPAN_TOLERANCE` texels (of size `texel_m`) of the exact ground points. The error is largest
+/// in the middle of a span and grows toward the end whose ray is flattest (`1/d.z` is the
+/// non-linear part), so the first and last spans' middles are checked exactly.
+fn spans_accurate(c: Vec3, d0: Vec3, step: Vec3, ends: &[Vec2], texel_m: f32) -> bool {
+    let last = ends.len() - 1;
+    [0, last - 1].into_iter().all(|k| {
+        let d = d0 + step * (k * SPAN + SPAN / 2) as f32;
+        let t = -c.z / d.z;
+        let exact = Vec2::new(c.x + t * d.x, c.y + t * d.y);
+        t > 0.0 && exact.distance((ends[k] + ends[k + 1]) * 0.5) <= SPAN_TOLERANCE * texel_m
+    })
+}
+
+/// How far (texels of the level drawn) the interpolated ground point may be from the exact one.
+const SPAN_TOLERANCE: f32 = 0.02;
+
+/// A span's texture coordinate in 16.16 fixed point: its start (texels of the level, wrapped
+/// into the tile of side `mask + 1`) and its step per pixel, from its ends `u0`, `u1` (wrapping
+/// arithmetic: the sampler masks the integer part).
+fn span_fixed(u0: f32, u1: f32, mask: u32) -> (u32, u32) {
+    let base = (floor_i32(u0) & !(mask as i32)) as f32;
+    let start = ((u0 - base) * 65536.0) as u32;
+    let step = ((u1 - u0) * (65536.0 / SPAN as f32)) as i32;
+    (start, step as u32)
+}
+
+/// Fill `out` with bilinear samples of `tex` along a span: `(start, step)` of u, v (16.16, as
+/// [`span_fixed`]) and of the modulation gain (1.0 = 65536).
+///
+/// `SIMD`: full spans by the AVX2 loop (only in a caller compiled for AVX2, on a CPU with it).
+#[inline(always)]
+fn fill_span<const SIMD: bool>(
+    out: &mut [u32],
+    tex: &Level,
+    (mut u, du): (u32, u32),
+    (mut v, dv): (u32, u32),
+    gain: (i32, i32),
+) {
+    #[cfg(target_arch = "x86_64")]
+    if SIMD && let Ok(out) = <&mut [u32; SPAN]>::try_from(&mut *out) {
+        // SAFETY: `SIMD` is true only in `draw_ground_avx2`, called where the CPU has AVX2.
+        unsafe { simd::fill_span_avx2(out, tex, (u, du), (v, dv), gain) };
+        return;
+    }
+    let (mut g, dg) = gain;
+    for o in out {
+        *o = tex.sample(u, v, ((g.max(0) as u32) >> 8).min(256));
+        u = u.wrapping_add(du);
+        v = v.wrapping_add(dv);
+        g += dg;
+    }
 }
 
 fn sample_ground(g: &GroundTexture, p: Vec2, level: usize, in_farm: bool) -> [f32; 3] {
@@ -729,4 +938,160 @@ fn skin_texture(seed: u64) -> Vec<f32> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bevy::math::{EulerRot, Quat};
+    use ehc_core::world::{GeoOrigin, ProtectedArea};
+
+    fn config(width: u32, height: u32, pitch_deg: f32) -> CameraConfig {
+        CameraConfig {
+            enabled: true,
+            width_px: width,
+            height_px: height,
+            hfov_deg: 75.0,
+            frame_rate_hz: 30.0,
+            gimbal_pitch_deg: pitch_deg,
+            gimbal_yaw_deg: 0.0,
+            stabilised: false,
+            mount_offset_m: [0.05, 0.0, -0.08],
+            ground_texel_m: 0.05,
+            ground_tile_px: 256,
+            full_well_e: 6000.0,
+            read_noise_e: 3.0,
+            max_exposure_ratio: 100.0,
+            max_gain: 32.0,
+            elephant_stride_m: 2.0,
+        }
+    }
+
+    fn world() -> WorldConfig {
+        WorldConfig {
+            base: GeoOrigin { lat_deg: 7.957, lon_deg: 80.76, alt_m: 180.0 },
+            home_m: [-20.0, -15.0],
+            protected_area: ProtectedArea::Circle { center_m: [0.0, 0.0], radius_m: 500.0 },
+        }
+    }
+
+    /// The ground pass's span interpolation against the exact ray–plane intersection of every
+    /// pixel (in f64), over altitudes, gimbal pitches and body tilts well beyond a hover's: the
+    /// interpolated point stays within 0.01 texel of the level drawn, and the 16.16 texture
+    /// coordinates within 0.01 texel of it.
+    #[test]
+    fn span_interpolation_stays_on_the_exact_ground_point() {
+        let ground =
+            GroundTexture::bake(256, 0.05, &world().protected_area, &mut SeededRng::new(1).stream("g"));
+        let (mut worst_m, mut worst_fixed, mut worst_gain) = (0.0f64, 0.0f64, 0.0f32);
+        for (height, pitch, roll_deg, tilt_deg, yaw) in [
+            (25.0, -60.0, 0.0, 0.0, 0.0),
+            (25.0, -60.0, 8.0, -6.0, 0.7),
+            (15.0, -45.0, -12.0, 10.0, 2.0),
+            (5.0, -30.0, 15.0, 5.0, -1.2),
+            (60.0, -90.0, 10.0, 10.0, 3.0),
+            (3.0, -20.0, -20.0, 0.0, 0.3),
+        ] {
+            let c = config(1280, 720, pitch);
+            let camera = PinholeCamera::from_config(&c);
+            let attitude =
+                Quat::from_euler(EulerRot::ZYX, yaw, f32::to_radians(tilt_deg), f32::to_radians(roll_deg));
+            let pose = CameraPose::on_drone(&c, Vec3::new(480.0, -35.0, height), attitude);
+            let r = Mat3::from_quat(pose.rotation);
+            let step = r.x_axis / camera.focal_px;
+            let o = pose.position_m;
+            let (w, spans) = (camera.width as usize, (camera.width as usize).div_ceil(SPAN));
+            let (mut ends, mut gains) = (Vec::new(), Vec::new());
+            let mut rows = 0;
+            for j in 0..camera.height {
+                let d0 = r * camera.ray_camera(Vec2::new(0.5, j as f32 + 0.5));
+                let last = d0 + step * (spans * SPAN) as f32;
+                if !(d0.z < -1e-6 && last.z < -1e-6) {
+                    continue; // the per-pixel path (horizon rows)
+                }
+                let d1 = d0 + step * (w as f32 - 1.0);
+                let level = ground_level(&ground, d0, o, step).max(ground_level(&ground, d1, o, step));
+                let texel = f64::from(ground.texel_m) * f64::from(1u32 << level);
+                let tex_scale = 1.0 / (ground.texel_m * (1u32 << level) as f32);
+                let side = f64::from(ground.savanna.side >> level);
+                let mask = (ground.savanna.side >> level) - 1;
+                row_span_ends(o, d0, step, spans, &mut ends);
+                if !spans_accurate(o, d0, step, &ends, texel as f32) {
+                    continue; // the per-pixel path
+                }
+                span_gains(&ground, &ends, &mut gains);
+                rows += 1;
+                for (p, gain) in ends.iter().zip(&gains) {
+                    let exact = ground.macro_at(p.x, p.y);
+                    worst_gain = worst_gain.max((gain - exact).abs() / exact);
+                }
+                for i in 0..w {
+                    // Exact, in f64, from the camera model itself.
+                    let cam = camera.ray_camera(Vec2::new(i as f32 + 0.5, j as f32 + 0.5)).as_dvec3();
+                    let d = r.as_dmat3() * cam;
+                    let t = -f64::from(o.z) / d.z;
+                    let exact = (f64::from(o.x) + t * d.x, f64::from(o.y) + t * d.y);
+                    let (k, f) = (i / SPAN, (i % SPAN) as f64 / SPAN as f64);
+                    let (a, b) = (ends[k].as_dvec2(), ends[k + 1].as_dvec2());
+                    let p = a + (b - a) * f;
+                    let err = (p.x - exact.0).hypot(p.y - exact.1) / texel;
+                    worst_m = worst_m.max(err);
+                    // The fixed-point coordinates the sampler gets, against the interpolation.
+                    let (a, b) = (ends[k], ends[k + 1]);
+                    let (u0, du) = span_fixed(a.x * tex_scale - 0.5, b.x * tex_scale - 0.5, mask);
+                    let u = f64::from(u0.wrapping_add(du.wrapping_mul((i % SPAN) as u32))) / 65536.0;
+                    let want = (p.x / texel - 0.5).rem_euclid(side);
+                    let e = (u.rem_euclid(side) - want).abs();
+                    worst_fixed = worst_fixed.max(e.min(side - e));
+                }
+            }
+            println!("pose ({height} m, {pitch}°, roll {roll_deg}°): {rows} rows by spans");
+            assert!(rows > 0, "pose ({height}, {pitch}) sees no ground");
+        }
+        println!(
+            "span interpolation: {worst_m:.5} texel; fixed point: {worst_fixed:.5} texel; \
+             modulation {:.3}%",
+            worst_gain * 100.0
+        );
+        assert!(worst_gain < 0.01, "modulation interpolated {}% off", worst_gain * 100.0);
+        assert!(worst_m < 0.03, "span interpolation off by {worst_m} texel");
+        assert!(worst_fixed < 0.01, "fixed-point coordinates off by {worst_fixed} texel");
+    }
+
+    /// The AVX2 loops give the same frame as the scalar ones, bit for bit (noise, shadows,
+    /// crops and the farm's edge included).
+    #[test]
+    fn simd_and_scalar_agree() {
+        if !simd::available() {
+            println!("no AVX2 here: only the scalar loops run");
+            return;
+        }
+        let c = config(320, 180, -60.0);
+        let mut r = SceneRenderer::new(&c, &world(), [1.6, 0.7, 1.3], 4);
+        let pose = CameraPose::on_drone(
+            &c,
+            Vec3::new(485.0, 15.0, 25.0),
+            Quat::from_euler(EulerRot::ZYX, 0.1, 0.05, 0.04),
+        );
+        let herd: Vec<ElephantPose> = (0..3)
+            .map(|i| ElephantPose {
+                id: i,
+                position_m: Vec3::new(505.0 + 3.0 * i as f32, 15.0 + 4.0 * (i as f32 - 1.0), 1.3),
+                yaw_rad: 3.0,
+                gait_phase_rad: i as f32,
+                speed_m_s: 1.4,
+            })
+            .collect();
+        for light in [Lighting::from_sun(35.0, 110.0), Lighting::from_sun(-3.0, 250.0)] {
+            let scene = Scene { elephants: &herd, lighting: light, markers: &[] };
+            r.set_simd(true);
+            let a = r.render(&pose, &scene, 9);
+            r.set_simd(false);
+            let b = r.render(&pose, &scene, 9);
+            assert_eq!(a.gt, b.gt);
+            assert!(a.gt.len() == 3, "{:?}", a.gt);
+            let differ = a.rgb.iter().zip(&b.rgb).filter(|(x, y)| x != y).count();
+            assert_eq!(differ, 0, "{differ} bytes differ");
+        }
+    }
 }

@@ -1,0 +1,190 @@
+//! AVX2 twins of the renderer's two per-pixel loops (the ground span and the sensor), chosen at
+//! run time where the CPU has AVX2 ([`available`]); everywhere else the scalar loops run. Each
+//! twin computes exactly what its scalar loop does, in the same integer arithmetic, so a frame
+//! is the same bit for bit on any machine (`simd_and_scalar_agree` checks it).
+//!
+//! Why intrinsics and not auto-vectorisation: both loops look up tables at computed indices
+//! (texels, the sensor's output table). LLVM vectorises such loops only with gathers, and emits
+//! gathers for a generic x86-64 target with AVX2 enabled only where its cost model calls them
+//! fast (tuned CPUs or AVX-512), so the plain loops stay scalar.
+
+/// Whether this CPU runs the AVX2 loops.
+pub fn available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub use x86::{expose_avx2, fill_span_avx2};
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use std::arch::x86_64::*;
+
+    use super::super::ground::Level;
+    use super::super::sensor::LEVELS;
+
+    /// [`super::super::fill_span`] over 16 pixels: 16.16 texture coordinates `(start, step)`
+    /// and the modulation gain's (1.0 = 65536).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 ([`super::available`]).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn fill_span_avx2(
+        out: &mut [u32; 16],
+        tex: &Level,
+        u: (u32, u32),
+        v: (u32, u32),
+        g: (i32, i32),
+    ) {
+        let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let ramp = |start: u32, step: u32| {
+            _mm256_add_epi32(
+                _mm256_set1_epi32(start as i32),
+                _mm256_mullo_epi32(lanes, _mm256_set1_epi32(step as i32)),
+            )
+        };
+        let (mut uu, mut vv, mut gg) = (ramp(u.0, u.1), ramp(v.0, v.1), ramp(g.0 as u32, g.1 as u32));
+        let (du8, dv8, dg8) = (
+            _mm256_set1_epi32(u.1.wrapping_mul(8) as i32),
+            _mm256_set1_epi32(v.1.wrapping_mul(8) as i32),
+            _mm256_set1_epi32(g.1.wrapping_mul(8)),
+        );
+        let mask = _mm256_set1_epi32(tex.mask as i32);
+        let one = _mm256_set1_epi32(1);
+        let byte = _mm256_set1_epi32(0xFF);
+        let max_gain = _mm256_set1_epi32(256);
+        let rb_mask = _mm256_set1_epi32(0x00FF_00FF);
+        let g_mask = _mm256_set1_epi32(0xFF00_FF00u32 as i32);
+        let spread = tex.spread.as_ptr() as *const i32;
+        let odd = _mm256_set1_epi32(0xAAAA_AAAAu32 as i32);
+        let spread_mask = _mm256_set1_epi32(tex.spread[tex.mask as usize] as i32);
+        let texels = tex.tex.as_ptr() as *const i32;
+        for half in 0..2 {
+            let x0 = _mm256_and_si256(_mm256_srli_epi32::<16>(uu), mask);
+            let y0 = _mm256_and_si256(_mm256_srli_epi32::<16>(vv), mask);
+            let wu = _mm256_and_si256(_mm256_srli_epi32::<8>(uu), byte);
+            let wv = _mm256_and_si256(_mm256_srli_epi32::<8>(vv), byte);
+            let gain = _mm256_min_epu32(
+                _mm256_srli_epi32::<8>(_mm256_max_epi32(gg, _mm256_setzero_si256())),
+                max_gain,
+            );
+            // Products below 2¹⁶ in lanes whose upper halves are 0: 16-bit multiplies are exact.
+            let bottom = _mm256_srli_epi32::<8>(_mm256_mullo_epi16(wv, gain));
+            let top = _mm256_sub_epi32(gain, bottom);
+            let w10 = _mm256_srli_epi32::<8>(_mm256_mullo_epi16(wu, top));
+            let w11 = _mm256_srli_epi32::<8>(_mm256_mullo_epi16(wu, bottom));
+            let w00 = _mm256_sub_epi32(top, w10);
+            let w01 = _mm256_sub_epi32(bottom, w11);
+            // SAFETY: as the scalar sampler: coordinates masked to the level's side, so the
+            // spread and texel indices are in bounds.
+            let (sx0, sy0) =
+                unsafe { (_mm256_i32gather_epi32::<4>(spread, x0), _mm256_i32gather_epi32::<4>(spread, y0)) };
+            // The next texel's spread bits: add one to the even bits only (the odd ones set so
+            // that carries pass them), wrapping at the level's side.
+            let next =
+                |s: __m256i| _mm256_and_si256(_mm256_add_epi32(_mm256_or_si256(s, odd), one), spread_mask);
+            let (sx1, sy1) = (next(sx0), next(sy0));
+            let (sy0, sy1) = (_mm256_slli_epi32::<1>(sy0), _mm256_slli_epi32::<1>(sy1));
+            let at = |i: __m256i| unsafe { _mm256_i32gather_epi32::<4>(texels, i) };
+            let t = [
+                at(_mm256_or_si256(sx0, sy0)),
+                at(_mm256_or_si256(sx1, sy0)),
+                at(_mm256_or_si256(sx0, sy1)),
+                at(_mm256_or_si256(sx1, sy1)),
+            ];
+            let (mut rb, mut gr) = (_mm256_setzero_si256(), _mm256_setzero_si256());
+            for (t, w) in t.into_iter().zip([w00, w10, w01, w11]) {
+                // The weight in both 16-bit halves: red and blue (green and 0) in one multiply.
+                let w2 = _mm256_or_si256(w, _mm256_slli_epi32::<16>(w));
+                rb = _mm256_add_epi32(rb, _mm256_mullo_epi16(_mm256_and_si256(t, rb_mask), w2));
+                gr = _mm256_add_epi32(
+                    gr,
+                    _mm256_mullo_epi16(_mm256_and_si256(_mm256_srli_epi32::<8>(t), rb_mask), w2),
+                );
+            }
+            let px = _mm256_or_si256(
+                _mm256_and_si256(_mm256_srli_epi32::<8>(rb), rb_mask),
+                _mm256_and_si256(gr, g_mask),
+            );
+            // SAFETY: `out` has 16 elements; this half writes 8 of them.
+            unsafe { _mm256_storeu_si256(out.as_mut_ptr().add(8 * half) as *mut __m256i, px) };
+            uu = _mm256_add_epi32(uu, du8);
+            vv = _mm256_add_epi32(vv, dv8);
+            gg = _mm256_add_epi32(gg, dg8);
+        }
+    }
+
+    /// [`super::super::sensor::Sensor::expose`]'s loop over pixels `first..` of `scene`, 8 at a
+    /// time while 32 output bytes remain; returns the first pixel it left to the scalar loop.
+    /// `lut` is the output table (`code · LEVELS + k`) with 3 bytes of padding; `key` the
+    /// frame's hash key.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 ([`super::available`]); `lut.len() ≥ 256 · LEVELS + 3`.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn expose_avx2(scene: &[u32], out: &mut [u8], lut: &[u8], key: u32) -> usize {
+        assert!(lut.len() >= 256 * LEVELS + 3 && out.len() == 3 * scene.len() && LEVELS == 64);
+        let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let code_mask = _mm256_set1_epi32(0x3FC0);
+        let k_mask = _mm256_set1_epi32(0x3F);
+        let byte = _mm256_set1_epi32(0xFF);
+        // Each 128-bit half's four pixels (R, G, B, 0 in a 32-bit lane) to 12 bytes, then 4 zeros.
+        let shuffle = _mm256_setr_epi8(
+            0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1, 0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14,
+            -1, -1, -1, -1,
+        );
+        let table = lut.as_ptr() as *const i32;
+        let mut i = 0usize;
+        while 3 * i + 32 <= out.len() {
+            // SAFETY: 8 pixels from i are in `scene` (3·(i + 8) ≤ 3·i + 32 ≤ out.len()).
+            let t = unsafe { _mm256_loadu_si256(scene.as_ptr().add(i) as *const __m256i) };
+            let h = hash32(_mm256_add_epi32(_mm256_set1_epi32(key.wrapping_add(i as u32) as i32), lanes));
+            // Each channel's code times 64 plus six bits of the hash.
+            let index = |code: __m256i, h: __m256i| {
+                _mm256_or_si256(_mm256_and_si256(code, code_mask), _mm256_and_si256(h, k_mask))
+            };
+            let ir = index(_mm256_slli_epi32::<6>(t), h);
+            let ig = index(_mm256_srli_epi32::<2>(t), _mm256_srli_epi32::<6>(h));
+            let ib = index(_mm256_srli_epi32::<10>(t), _mm256_srli_epi32::<12>(h));
+            // SAFETY: indices ≤ 255·64 + 63, and 4 bytes from there are in `lut` (padding).
+            let (r, g, b) = unsafe {
+                (
+                    _mm256_and_si256(_mm256_i32gather_epi32::<1>(table, ir), byte),
+                    _mm256_and_si256(_mm256_i32gather_epi32::<1>(table, ig), byte),
+                    _mm256_and_si256(_mm256_i32gather_epi32::<1>(table, ib), byte),
+                )
+            };
+            let px =
+                _mm256_or_si256(r, _mm256_or_si256(_mm256_slli_epi32::<8>(g), _mm256_slli_epi32::<16>(b)));
+            let bytes = _mm256_shuffle_epi8(px, shuffle);
+            // SAFETY: 32 bytes from 3·i are in `out`; the second store's last 4 bytes (zeros) are
+            // the next pixels', written again by the next round or the scalar loop.
+            unsafe {
+                let dst = out.as_mut_ptr().add(3 * i);
+                _mm_storeu_si128(dst as *mut __m128i, _mm256_castsi256_si128(bytes));
+                _mm_storeu_si128(dst.add(12) as *mut __m128i, _mm256_extracti128_si256::<1>(bytes));
+            }
+            i += 8;
+        }
+        i
+    }
+
+    /// [`super::super::sensor::hash32`] on 8 lanes.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn hash32(mut x: __m256i) -> __m256i {
+        x = _mm256_xor_si256(x, _mm256_srli_epi32::<16>(x));
+        x = _mm256_mullo_epi32(x, _mm256_set1_epi32(0x7FEB_352D));
+        x = _mm256_xor_si256(x, _mm256_srli_epi32::<15>(x));
+        x = _mm256_mullo_epi32(x, _mm256_set1_epi32(0x846C_A68Bu32 as i32));
+        _mm256_xor_si256(x, _mm256_srli_epi32::<16>(x))
+    }
+}
