@@ -9,9 +9,9 @@ use ehc_flight::FlightEnvelopePlugin;
 use ehc_gps::GpsPlugin;
 use ehc_mission::{GroundBasePlugin, HerdMissionPlugin, MissionMode, ScriptedMissionPlugin};
 use ehc_pid::VisualServoPlugin;
+use ehc_sim::camera::CameraOutput;
 use ehc_sim::{SimCameraPlugin, SimPlugin, SimTagsPlugin};
 use ehc_tag_radio::{TagKey, TagRadioPlugin};
-use ehc_sim::camera::CameraOutput;
 use ehc_tracker::{FlowTrackerPlugin, SimulatedFlowPlugin};
 
 use crate::config::EhcConfig;

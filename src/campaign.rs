@@ -273,7 +273,9 @@ pub fn summarise(scenario: &str, seed: u64, reserve: f32, mut runs: Vec<RunSumma
             *failsafes.entry(k).or_insert(0) += 1;
         }
     }
-    let fmin = |it: &mut dyn Iterator<Item = f32>| it.fold(None, |m: Option<f32>, x| Some(m.map_or(x, |m| m.min(x))));
+    let fmin = |it: &mut dyn Iterator<Item = f32>| {
+        it.fold(None, |m: Option<f32>, x| Some(m.map_or(x, |m| m.min(x))))
+    };
     CampaignSummary {
         scenario: scenario.into(),
         seed,
@@ -325,15 +327,18 @@ pub struct CampaignOutput {
 /// Run `options.runs` randomized runs of `base` on `options.jobs` threads.
 pub fn run_campaign(base: &EhcConfig, options: &CampaignOptions) -> Result<CampaignOutput> {
     if let Some(dir) = &options.out_dir {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create output directory {}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create output directory {}", dir.display()))?;
     }
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<(RunSummary, MapHistory)>> = Mutex::new(Vec::with_capacity(options.runs));
     let bar = options.progress.then(|| {
         let bar = indicatif::ProgressBar::new(options.runs as u64);
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {msg} [{elapsed_precise} / ~{eta}]")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} runs, {msg} [{elapsed_precise} / ~{eta}]",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         bar
     });
@@ -379,14 +384,21 @@ pub fn run_campaign(base: &EhcConfig, options: &CampaignOptions) -> Result<Campa
     Ok(CampaignOutput { summary, files })
 }
 
-fn write_outputs(dir: &Path, base: &EhcConfig, summary: &CampaignSummary, histories: &[MapHistory]) -> Result<Vec<PathBuf>> {
+fn write_outputs(
+    dir: &Path,
+    base: &EhcConfig,
+    summary: &CampaignSummary,
+    histories: &[MapHistory],
+) -> Result<Vec<PathBuf>> {
     let path = dir.join("summary.json");
     let json = serde_json::to_string_pretty(summary).context("serialising the summary")?;
     std::fs::write(&path, json + "\n").with_context(|| format!("writing {}", path.display()))?;
     let mut files = vec![path];
     let times: Vec<f64> = summary.per_run.iter().filter_map(|r| r.time_to_expel_s).collect();
-    let distances: Vec<f64> = summary.per_run.iter().filter_map(|r| r.min_distance_m.map(f64::from)).collect();
-    let matches: Vec<f64> = summary.per_run.iter().filter_map(|r| r.trajectory_match.map(|m| f64::from(m) * 100.0)).collect();
+    let distances: Vec<f64> =
+        summary.per_run.iter().filter_map(|r| r.min_distance_m.map(f64::from)).collect();
+    let matches: Vec<f64> =
+        summary.per_run.iter().filter_map(|r| r.trajectory_match.map(|m| f64::from(m) * 100.0)).collect();
     for (name, title, values) in [
         ("time_to_expel.png", "time from intrusion to expulsion (s)", &times),
         ("min_distance.png", "minimum drone-elephant distance (m)", &distances),
@@ -397,7 +409,8 @@ fn write_outputs(dir: &Path, base: &EhcConfig, summary: &CampaignSummary, histor
         files.push(p);
     }
     let p = dir.join("map.png");
-    let title = format!("ehc campaign: {} ({} runs from seed {})", summary.scenario, summary.runs, summary.seed);
+    let title =
+        format!("ehc campaign: {} ({} runs from seed {})", summary.scenario, summary.runs, summary.seed);
     crate::plot::draw_campaign_map(&p, &base.world, histories, &title, base.output.map_size_px)?;
     files.push(p);
     Ok(files)
@@ -415,7 +428,10 @@ mod tests {
         assert_eq!(wilson_95(0, 0), [0.0, 1.0]);
         let [lo, hi] = wilson_95(10, 10);
         // All successes: the lower bound is n / (n + z²).
-        assert!((hi - 1.0).abs() < 1e-9 && (lo - 10.0 / (10.0 + 1.959_964f64.powi(2))).abs() < 1e-6, "{lo} {hi}");
+        assert!(
+            (hi - 1.0).abs() < 1e-9 && (lo - 10.0 / (10.0 + 1.959_964f64.powi(2))).abs() < 1e-6,
+            "{lo} {hi}"
+        );
     }
 
     #[test]

@@ -108,8 +108,13 @@ impl Validate for EhcConfig {
         v.section("sim", &self.sim);
         v.section("output", &self.output);
         v.section("campaign", &self.campaign);
-        if self.sim.camera.output == ehc_sim::camera::CameraOutput::Truth && self.detector.backend != ehc_detector::config::DetectorBackend::Simulated {
-            v.fail("sim.camera.output", "\"truth\" publishes no pixels: it needs detector.backend = \"simulated\"");
+        if self.sim.camera.output == ehc_sim::camera::CameraOutput::Truth
+            && self.detector.backend != ehc_detector::config::DetectorBackend::Simulated
+        {
+            v.fail(
+                "sim.camera.output",
+                "\"truth\" publishes no pixels: it needs detector.backend = \"simulated\"",
+            );
         }
         // The camera exposes on control steps: its period must be a whole number of them.
         let steps = self.core.step_hz / self.sim.camera.frame_rate_hz;

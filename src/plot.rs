@@ -21,7 +21,13 @@ const FAMILY_COLORS: [RGBColor; 6] = [
 ];
 
 /// Draw `history` over the farm of `world` into the PNG `path`, `size_px` square.
-pub fn draw_map(path: &Path, world: &WorldConfig, history: &MapHistory, title: &str, size_px: u32) -> Result<()> {
+pub fn draw_map(
+    path: &Path,
+    world: &WorldConfig,
+    history: &MapHistory,
+    title: &str,
+    size_px: u32,
+) -> Result<()> {
     draw_maps(path, world, std::slice::from_ref(history), title, size_px)
 }
 
@@ -36,7 +42,13 @@ pub fn draw_campaign_map(
     draw_maps(path, world, histories, title, size_px)
 }
 
-fn draw_maps(path: &Path, world: &WorldConfig, histories: &[MapHistory], title: &str, size_px: u32) -> Result<()> {
+fn draw_maps(
+    path: &Path,
+    world: &WorldConfig,
+    histories: &[MapHistory],
+    title: &str,
+    size_px: u32,
+) -> Result<()> {
     plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
         .map_err(|_| anyhow!("cannot load the plot font"))?;
     // Extent: everything drawn, plus a margin, square.
@@ -107,7 +119,10 @@ fn draw_maps(path: &Path, world: &WorldConfig, histories: &[MapHistory], title: 
         for (id, (family, track)) in history.elephants.iter().enumerate() {
             let color = FAMILY_COLORS[family % FAMILY_COLORS.len()];
             let series = chart
-                .draw_series(LineSeries::new(track.iter().map(|p| (p.x, p.y)), color.mix(alpha).stroke_width(1)))
+                .draw_series(LineSeries::new(
+                    track.iter().map(|p| (p.x, p.y)),
+                    color.mix(alpha).stroke_width(1),
+                ))
                 .context("drawing an elephant track")?;
             if id == 0 && run == 0 {
                 series
@@ -121,10 +136,15 @@ fn draw_maps(path: &Path, world: &WorldConfig, histories: &[MapHistory], title: 
     }
     for (run, history) in histories.iter().enumerate() {
         let series = chart
-            .draw_series(LineSeries::new(history.drone.iter().map(|p| (p.x, p.y)), BLUE.mix(alpha).stroke_width(2)))
+            .draw_series(LineSeries::new(
+                history.drone.iter().map(|p| (p.x, p.y)),
+                BLUE.mix(alpha).stroke_width(2),
+            ))
             .context("drawing the drone track")?;
         if run == 0 {
-            series.label("drone").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+            series
+                .label("drone")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
         }
     }
     chart

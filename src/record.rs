@@ -245,7 +245,8 @@ fn record_step(
     o.max_altitude_m = o.max_altitude_m.max(drone.position_m.z);
     let up = drone.attitude * Vec3::Z;
     let near_ground = drone.position_m.z < 0.6;
-    if up.z < CRASH_TILT_DEG.to_radians().cos() || (near_ground && -drone.velocity_m_s.z > CRASH_VERTICAL_M_S) {
+    if up.z < CRASH_TILT_DEG.to_radians().cos() || (near_ground && -drone.velocity_m_s.z > CRASH_VERTICAL_M_S)
+    {
         o.crashed = true;
     }
     record_mission(o, &mut rec.herding, &truth, &mission, dt);
@@ -284,8 +285,12 @@ fn record_mission(o: &mut Outcome, tally: &mut HerdingTally, truth: &GroundTruth
     let family = sortie.target_tag.and_then(|tag| {
         truth.elephants.iter().find(|e| ehc_sim::tags::tag_id_of_elephant(e.id) == tag).map(|e| e.family)
     });
-    let members: Vec<Vec2> =
-        truth.elephants.iter().filter(|e| Some(e.family) == family).map(|e| e.position_m.truncate()).collect();
+    let members: Vec<Vec2> = truth
+        .elephants
+        .iter()
+        .filter(|e| Some(e.family) == family)
+        .map(|e| e.position_m.truncate())
+        .collect();
     if state == MissionState::Herd && !members.is_empty() {
         let centre = members.iter().copied().sum::<Vec2>() / members.len() as f32;
         let ideal = ehc_mission::herding::standoff_point(area, centre, h.standoff_m);

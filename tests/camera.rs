@@ -15,7 +15,10 @@ fn small_camera_scenario() -> String {
     let base = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenarios/camera.toml"))
         .unwrap();
     assert!(base.contains("[sim.camera]\n"), "the camera scenario configures its camera");
-    base.replace("[sim.camera]\n", "[sim.camera]\nenabled = true\nwidth_px = 320\nheight_px = 180\nground_tile_px = 256\n")
+    base.replace(
+        "[sim.camera]\n",
+        "[sim.camera]\nenabled = true\nwidth_px = 320\nheight_px = 180\nground_tile_px = 256\n",
+    )
 }
 
 #[test]

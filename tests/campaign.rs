@@ -33,7 +33,8 @@ use bevy::math::Vec2;
 fn a_ci_sized_campaign_expels_95_percent_safely() {
     let cfg = load_scenario(None).unwrap();
     let dir = common::temp_dir("campaign");
-    let options = CampaignOptions { runs: 20, seed: 100, jobs: 2, out_dir: Some(dir.clone()), progress: false };
+    let options =
+        CampaignOptions { runs: 20, seed: 100, jobs: 2, out_dir: Some(dir.clone()), progress: false };
     let out = run_campaign(&cfg, &options).unwrap();
     let s = &out.summary;
     assert_eq!((s.runs, s.errors), (20, 0), "{s:#?}");
@@ -47,7 +48,8 @@ fn a_ci_sized_campaign_expels_95_percent_safely() {
         let bytes = std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         assert!(bytes.len() > 100, "{f}");
     }
-    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(json["runs"], 20);
     assert_eq!(json["per_run"].as_array().unwrap().len(), 20);
 }

@@ -10,7 +10,8 @@ fn every_shipped_scenario_loads() {
         if path.extension().is_some_and(|e| e == "toml") {
             let cfg = load(&default_config_path(), Some(&path)).unwrap_or_else(|e| panic!("{e}"));
             assert!(!cfg.sim.herds.is_empty(), "{} has no elephants", path.display());
-            let flies = cfg.mission.mode == ehc_mission::MissionMode::Herd || !cfg.mission.waypoints.is_empty();
+            let flies =
+                cfg.mission.mode == ehc_mission::MissionMode::Herd || !cfg.mission.waypoints.is_empty();
             assert!(flies, "{} has no mission", path.display());
             count += 1;
         }

@@ -236,6 +236,11 @@ hold_s = 1.0
             sim.step();
         }
         let m = sim.app.world().resource::<ehc_mission::ScriptedMission>();
-        assert!(m.complete, "{tag} wind: stuck at waypoint {} at {:?}", m.current, sim.truth().drone.position_m);
+        assert!(
+            m.complete,
+            "{tag} wind: stuck at waypoint {} at {:?}",
+            m.current,
+            sim.truth().drone.position_m
+        );
     }
 }

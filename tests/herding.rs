@@ -10,7 +10,8 @@ use ehc::run::{RunOptions, run_scenario};
 /// The default scenario with `extra` TOML overlaid on it (the default scenario's own text first).
 fn default_with(tag: &str, extra: &str) -> EhcConfig {
     let base =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenarios/default.toml")).unwrap();
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenarios/default.toml"))
+            .unwrap();
     common::config_from(tag, &format!("{base}\n{extra}"))
 }
 

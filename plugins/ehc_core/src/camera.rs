@@ -60,7 +60,8 @@ impl CameraGeometry {
         // The optical axis in the body frame before the gimbal's yaw; image x is the body's right.
         let axis = Vec3::new(pitch.cos(), 0.0, pitch.sin());
         let image_x = Vec3::NEG_Y;
-        let gimbal = Quat::from_rotation_z(yaw) * Quat::from_mat3(&Mat3::from_cols(image_x, axis.cross(image_x), axis));
+        let gimbal = Quat::from_rotation_z(yaw)
+            * Quat::from_mat3(&Mat3::from_cols(image_x, axis.cross(image_x), axis));
         (mount * gimbal).normalize()
     }
 
@@ -84,7 +85,13 @@ impl CameraGeometry {
 
     /// Where the ray through `px` meets the horizontal plane at `height_m` (ENU z), or `None` if
     /// it does not go down to it.
-    pub fn intersect_height(&self, px: Vec2, position_m: Vec3, attitude: Quat, height_m: f32) -> Option<Vec3> {
+    pub fn intersect_height(
+        &self,
+        px: Vec2,
+        position_m: Vec3,
+        attitude: Quat,
+        height_m: f32,
+    ) -> Option<Vec3> {
         let origin = self.centre_world(position_m, attitude);
         let d = self.ray_world(px, attitude);
         let drop = origin.z - height_m;
@@ -105,7 +112,10 @@ mod tests {
 
     #[test]
     fn ray_and_projection_are_inverse_and_the_ground_hit_is_right() {
-        let g = CameraGeometry { mount_offset_m: Vec3::new(0.05, 0.0, -0.08), ..CameraGeometry::new(1280, 720, 75.0, -60.0, 10.0) };
+        let g = CameraGeometry {
+            mount_offset_m: Vec3::new(0.05, 0.0, -0.08),
+            ..CameraGeometry::new(1280, 720, 75.0, -60.0, 10.0)
+        };
         let attitude = Quat::from_rotation_z(0.7) * Quat::from_rotation_y(0.1);
         let pos = Vec3::new(3.0, -4.0, 20.0);
         for px in [Vec2::new(100.0, 600.0), Vec2::new(640.0, 360.0), Vec2::new(1200.0, 50.0)] {
@@ -117,13 +127,18 @@ mod tests {
         // Level body, no gimbal yaw: the image centre looks 60° down, straight ahead.
         let g = CameraGeometry::new(1280, 720, 75.0, -60.0, 0.0);
         let heading_north = Quat::from_rotation_z(std::f32::consts::FRAC_PI_2);
-        let hit = g.intersect_height(Vec2::new(640.0, 360.0), Vec3::new(0.0, 0.0, 20.0), heading_north, 0.0).unwrap();
+        let hit = g
+            .intersect_height(Vec2::new(640.0, 360.0), Vec3::new(0.0, 0.0, 20.0), heading_north, 0.0)
+            .unwrap();
         assert!(hit.x.abs() < 1e-3 && (hit.y - 20.0 / 60f32.to_radians().tan()).abs() < 1e-3, "{hit}");
         // A point to the right of the nose lands right of centre.
         let right = g.project(Vec3::new(5.0, 11.5, 0.0), Vec3::new(0.0, 0.0, 20.0), heading_north).unwrap();
         assert!(right.x > 700.0, "{right}");
         // Looking up: no ground hit.
         let up = CameraGeometry::new(1280, 720, 75.0, 20.0, 0.0);
-        assert!(up.intersect_height(Vec2::new(640.0, 360.0), Vec3::new(0.0, 0.0, 20.0), Quat::IDENTITY, 0.0).is_none());
+        assert!(
+            up.intersect_height(Vec2::new(640.0, 360.0), Vec3::new(0.0, 0.0, 20.0), Quat::IDENTITY, 0.0)
+                .is_none()
+        );
     }
 }

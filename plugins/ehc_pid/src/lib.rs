@@ -33,4 +33,6 @@
 pub mod pid;
 pub mod servo;
 
-pub use servo::{ServoCommand, ServoConfig, ServoGoal, ServoSystems, ServoTarget, VisualServo, VisualServoPlugin};
+pub use servo::{
+    ServoCommand, ServoConfig, ServoGoal, ServoSystems, ServoTarget, VisualServo, VisualServoPlugin,
+};

@@ -175,12 +175,18 @@ impl VisualServo {
 
     /// The errors of a target made of `boxes`, seen by `camera` from the vehicle in `state`, or
     /// `None` if its point does not look down to the target's height.
-    pub fn errors(&self, boxes: &[PixelBox], camera: &CameraGeometry, state: &VehicleState) -> Option<ServoErrors> {
+    pub fn errors(
+        &self,
+        boxes: &[PixelBox],
+        camera: &CameraGeometry,
+        state: &VehicleState,
+    ) -> Option<ServoErrors> {
         if boxes.is_empty() {
             return None;
         }
         let n = boxes.len() as f32;
-        let centre = boxes.iter().map(|b| Vec2::new(b.x_min + b.x_max, b.y_min + b.y_max) * 0.5).sum::<Vec2>() / n;
+        let centre =
+            boxes.iter().map(|b| Vec2::new(b.x_min + b.x_max, b.y_min + b.y_max) * 0.5).sum::<Vec2>() / n;
         let area = boxes.iter().map(|b| (b.x_max - b.x_min) * (b.y_max - b.y_min)).sum::<f32>() / n;
         let c = &self.config;
         let target = camera.intersect_height(centre, state.position_m, state.attitude, c.target_height_m)?;
@@ -302,8 +308,12 @@ fn run_servo(
     let now = step.elapsed_s();
     let mut seen = 0;
     let errors = latest.as_ref().and_then(|frame| {
-        let boxes: Vec<PixelBox> =
-            frame.tracks.iter().filter(|t| goal.track_ids.contains(&t.id) && is_current(t)).map(|t| t.bbox).collect();
+        let boxes: Vec<PixelBox> = frame
+            .tracks
+            .iter()
+            .filter(|t| goal.track_ids.contains(&t.id) && is_current(t))
+            .map(|t| t.bbox)
+            .collect();
         seen = boxes.len();
         servo.errors(&boxes, &camera, state)
     });
@@ -372,7 +382,12 @@ mod tests {
         let centre = cam.project(target, v.position_m, v.attitude).unwrap();
         let slant = target.distance(cam.centre_world(v.position_m, v.attitude));
         let side = (c.target_area_m2).sqrt() * cam.focal_px / slant;
-        PixelBox { x_min: centre.x - side / 2.0, y_min: centre.y - side / 2.0, x_max: centre.x + side / 2.0, y_max: centre.y + side / 2.0 }
+        PixelBox {
+            x_min: centre.x - side / 2.0,
+            y_min: centre.y - side / 2.0,
+            x_max: centre.x + side / 2.0,
+            y_max: centre.y + side / 2.0,
+        }
     }
 
     #[test]
@@ -390,9 +405,7 @@ mod tests {
         assert!((e.target_m - target).length() < 0.05, "{e:?}");
         // A herd: the centroid of its boxes.
         let other = Vec3::new(-4.0, 25.0, 1.3);
-        let e = servo
-            .errors(&[box_of(&c, &cam, &v, target), box_of(&c, &cam, &v, other)], &cam, &v)
-            .unwrap();
+        let e = servo.errors(&[box_of(&c, &cam, &v, target), box_of(&c, &cam, &v, other)], &cam, &v).unwrap();
         assert!(e.bearing_rad.abs() < 0.01 && (e.target_m.x).abs() < 0.1, "{e:?}");
         // Nothing to see, or a ray that never comes down: no errors.
         assert!(servo.errors(&[], &cam, &v).is_none());

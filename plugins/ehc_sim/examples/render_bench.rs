@@ -37,6 +37,7 @@ fn main() {
         max_exposure_ratio: 100.0,
         max_gain: 32.0,
         elephant_stride_m: 2.0,
+        output: ehc_sim::camera::CameraOutput::Pixels,
     };
     let world = WorldConfig {
         base: GeoOrigin { lat_deg: 7.957, lon_deg: 80.76, alt_m: 180.0 },

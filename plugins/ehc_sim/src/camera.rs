@@ -346,10 +346,16 @@ mod tests {
     #[test]
     fn the_autonomy_geometry_projects_as_the_simulated_camera_does() {
         for stabilised in [false, true] {
-            let c = CameraConfig { stabilised, mount_offset_m: [0.05, 0.0, -0.08], gimbal_yaw_deg: 12.0, ..config(-60.0) };
+            let c = CameraConfig {
+                stabilised,
+                mount_offset_m: [0.05, 0.0, -0.08],
+                gimbal_yaw_deg: 12.0,
+                ..config(-60.0)
+            };
             let camera = PinholeCamera::from_config(&c);
             let geometry = c.geometry();
-            let attitude = Quat::from_rotation_z(1.1) * Quat::from_rotation_x(0.12) * Quat::from_rotation_y(-0.2);
+            let attitude =
+                Quat::from_rotation_z(1.1) * Quat::from_rotation_x(0.12) * Quat::from_rotation_y(-0.2);
             let drone = Vec3::new(4.0, -7.0, 18.0);
             let pose = CameraPose::on_drone(&c, drone, attitude);
             for p in [Vec3::new(10.0, 5.0, 0.0), Vec3::new(-3.0, 2.0, 1.3), Vec3::new(20.0, -30.0, 0.5)] {

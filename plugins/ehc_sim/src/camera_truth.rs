@@ -170,10 +170,25 @@ mod tests {
         let pinhole = PinholeCamera::from_config(&c);
         // Drone at 20 m looking north; elephants ahead, one at the left edge, one hidden behind
         // another (same bearing, farther).
-        let pose = CameraPose::on_drone(&c, Vec3::new(0.0, 0.0, 20.0), Quat::from_rotation_z(std::f32::consts::FRAC_PI_2));
-        let e = |id, x, y, yaw| ElephantPose { id, position_m: Vec3::new(x, y, 1.3), yaw_rad: yaw, gait_phase_rad: 0.7, speed_m_s: 1.2 };
-        let elephants = [e(0, 0.0, 18.0, 0.3), e(1, 6.0, 14.0, 1.6), e(2, -22.0, 22.0, 0.0), e(3, 0.5, 20.0, 0.0)];
-        let frame = renderer.render(&pose, &Scene { elephants: &elephants, lighting: Lighting::from_sun(50.0, 120.0), markers: &[] }, 0);
+        let pose = CameraPose::on_drone(
+            &c,
+            Vec3::new(0.0, 0.0, 20.0),
+            Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+        );
+        let e = |id, x, y, yaw| ElephantPose {
+            id,
+            position_m: Vec3::new(x, y, 1.3),
+            yaw_rad: yaw,
+            gait_phase_rad: 0.7,
+            speed_m_s: 1.2,
+        };
+        let elephants =
+            [e(0, 0.0, 18.0, 0.3), e(1, 6.0, 14.0, 1.6), e(2, -22.0, 22.0, 0.0), e(3, 0.5, 20.0, 0.0)];
+        let frame = renderer.render(
+            &pose,
+            &Scene { elephants: &elephants, lighting: Lighting::from_sun(50.0, 120.0), markers: &[] },
+            0,
+        );
         let analytic = project_truth(&pinhole, &pose, &elephants, half);
         for id in [0, 1] {
             let r = frame.gt.iter().find(|b| b.id == id).expect("rendered");
@@ -182,12 +197,14 @@ mod tests {
             assert!(a.visibility() > 0.95 && r.visibility() > 0.95, "{a:?} {r:?}");
         }
         // Cut by the frame's left edge: both see it partly.
-        let (r, a) = (frame.gt.iter().find(|b| b.id == 2).unwrap(), analytic.iter().find(|b| b.id == 2).unwrap());
+        let (r, a) =
+            (frame.gt.iter().find(|b| b.id == 2).unwrap(), analytic.iter().find(|b| b.id == 2).unwrap());
         assert_eq!(a.x, 0);
         assert!(iou(r, a) > 0.7, "{r:?} vs {a:?}");
         assert!((r.visibility() - a.visibility()).abs() < 0.25 && a.visibility() < 0.95, "{r:?} vs {a:?}");
         // Behind elephant 0: partly hidden in both.
-        let (r, a) = (frame.gt.iter().find(|b| b.id == 3).unwrap(), analytic.iter().find(|b| b.id == 3).unwrap());
+        let (r, a) =
+            (frame.gt.iter().find(|b| b.id == 3).unwrap(), analytic.iter().find(|b| b.id == 3).unwrap());
         assert!(r.visibility() < 0.9 && a.visibility() < 0.9, "{r:?} vs {a:?}");
         assert!((r.visibility() - a.visibility()).abs() < 0.3, "{r:?} vs {a:?}");
         // Nothing behind the camera or out of view is reported.

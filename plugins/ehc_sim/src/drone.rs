@@ -128,7 +128,8 @@ pub fn fly_drone(
         drone.command = VelocityCommand::HOLD;
     }
     // Still nothing after the link-loss delay: the autopilot lands where it is.
-    if link_lost && drone.command_age_s > sim.0.drone.link_loss_land_after_s && (drone.armed || !drone.landed) {
+    if link_lost && drone.command_age_s > sim.0.drone.link_loss_land_after_s && (drone.armed || !drone.landed)
+    {
         drone.failsafe.get_or_insert("link_loss_land");
         drone.command = VelocityCommand { up_m_s: -FAILSAFE_LAND_SPEED_M_S, ..VelocityCommand::HOLD };
     }

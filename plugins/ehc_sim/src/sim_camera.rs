@@ -69,18 +69,19 @@ impl Plugin for SimCameraPlugin {
         let steps_per_frame = (step_hz / self.camera.frame_rate_hz).round().max(1.0) as u64;
         let renderer = (self.camera.output == CameraOutput::Pixels)
             .then(|| SceneRenderer::new(&self.camera, &world, sim.elephants.half_extents_m, seed));
-        app.insert_resource(self.camera.geometry()).insert_resource(SimCamera {
-            renderer,
-            pinhole: PinholeCamera::from_config(&self.camera),
-            powered: true,
-            config: self.camera.clone(),
-            gait: GaitTracker::default(),
-            steps_per_frame,
-            next_frame_id: 0,
-            last_stamp_s: None,
-        })
-        .init_resource::<LatestCameraTruth>()
-        .add_systems(FixedUpdate, publish_camera_frame.in_set(SimSystems::PublishSensors));
+        app.insert_resource(self.camera.geometry())
+            .insert_resource(SimCamera {
+                renderer,
+                pinhole: PinholeCamera::from_config(&self.camera),
+                powered: true,
+                config: self.camera.clone(),
+                gait: GaitTracker::default(),
+                steps_per_frame,
+                next_frame_id: 0,
+                last_stamp_s: None,
+            })
+            .init_resource::<LatestCameraTruth>()
+            .add_systems(FixedUpdate, publish_camera_frame.in_set(SimSystems::PublishSensors));
     }
 }
 
@@ -133,7 +134,8 @@ fn publish_camera_frame(
     let (width, height) = (camera.pinhole.width, camera.pinhole.height);
     let boxes = match camera.renderer.as_mut() {
         Some(renderer) => {
-            let frame = renderer.render(&pose, &Scene { elephants: &poses, lighting, markers: &[] }, frame_id);
+            let frame =
+                renderer.render(&pose, &Scene { elephants: &poses, lighting, markers: &[] }, frame_id);
             out.write(CameraFrame { frame_id, stamp_s, width, height, rgb: Arc::from(frame.rgb) });
             frame.gt
         }

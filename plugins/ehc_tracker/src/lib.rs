@@ -90,6 +90,6 @@ pub use measurement::{
     BoxMeasurement, CameraMotion, FitQuality, FlowResult, SkipCounts, SkipReason, SkippedBox,
 };
 pub use plugin::{FlowStats, FlowSystems, FlowTrackerPlugin, FlowTrackerState};
-pub use simulated::{SimulatedFlowConfig, SimulatedFlowPlugin};
 pub use sequence::{ImageSequence, RgbFrame, SequenceError};
+pub use simulated::{SimulatedFlowConfig, SimulatedFlowPlugin};
 pub use tracker::FlowTracker;

@@ -112,7 +112,12 @@ impl Plugin for SimulatedFlowPlugin {
     fn build(&self, app: &mut App) {
         let rng = app.world().resource::<SeededRng>().stream("tracker.simulated");
         app.add_message::<FlowMeasurements>()
-            .insert_resource(SimulatedFlow { config: self.0.clone(), rng, previous: None, latest_tracks: Vec::new() })
+            .insert_resource(SimulatedFlow {
+                config: self.0.clone(),
+                rng,
+                previous: None,
+                latest_tracks: Vec::new(),
+            })
             .configure_sets(FixedUpdate, FlowSystems.in_set(EhcPhase::Perceive))
             .add_systems(FixedUpdate, simulate_flow.in_set(FlowSystems));
     }
@@ -161,7 +166,10 @@ fn simulate_flow(
                 continue;
             };
             let b = object.bbox;
-            let (sx, sy) = ((b.x_max - b.x_min) * state.config.box_std_per_extent, (b.y_max - b.y_min) * state.config.box_std_per_extent);
+            let (sx, sy) = (
+                (b.x_max - b.x_min) * state.config.box_std_per_extent,
+                (b.y_max - b.y_min) * state.config.box_std_per_extent,
+            );
             let mut noisy = || unit.sample(&mut state.rng);
             let moved = PixelBox {
                 x_min: b.x_min + sx * noisy(),
@@ -171,8 +179,10 @@ fn simulate_flow(
             };
             // The similarity that maps the previous box onto the moved one (scale by width).
             let scale = f64::from((moved.x_max - moved.x_min) / (bbox.x_max - bbox.x_min).max(1e-3));
-            let (cx0, cy0) = (f64::from(bbox.x_min + bbox.x_max) * 0.5, f64::from(bbox.y_min + bbox.y_max) * 0.5);
-            let (cx1, cy1) = (f64::from(moved.x_min + moved.x_max) * 0.5, f64::from(moved.y_min + moved.y_max) * 0.5);
+            let (cx0, cy0) =
+                (f64::from(bbox.x_min + bbox.x_max) * 0.5, f64::from(bbox.y_min + bbox.y_max) * 0.5);
+            let (cx1, cy1) =
+                (f64::from(moved.x_min + moved.x_max) * 0.5, f64::from(moved.y_min + moved.y_max) * 0.5);
             measurements.push(BoxMeasurement {
                 track_id,
                 bbox: moved,
@@ -186,7 +196,9 @@ fn simulate_flow(
             frame_id: truth.frame_id,
             stamp_s: truth.stamp_s,
             previous_frame_id: Some(previous_id),
-            background: homography.map(|homography| CameraMotion { homography, quality }).ok_or(SkipReason::DegenerateTransform),
+            background: homography
+                .map(|homography| CameraMotion { homography, quality })
+                .ok_or(SkipReason::DegenerateTransform),
             measurements,
             skipped,
         });
@@ -214,12 +226,18 @@ mod tests {
     #[test]
     fn ground_homography_maps_ground_points_between_two_poses() {
         let a = camera(Vec3::new(0.0, 0.0, 20.0), nadir() * Quat::from_rotation_x(0.3));
-        let b = camera(Vec3::new(2.0, 1.0, 19.0), Quat::from_rotation_z(0.1) * nadir() * Quat::from_rotation_x(0.35));
+        let b = camera(
+            Vec3::new(2.0, 1.0, 19.0),
+            Quat::from_rotation_z(0.1) * nadir() * Quat::from_rotation_x(0.35),
+        );
         let h = ground_homography(&a, &b, 1280, 720).unwrap();
         for g in [Vec3::new(1.0, 3.0, 0.0), Vec3::new(-4.0, 8.0, 0.0), Vec3::new(6.0, 2.0, 0.0)] {
             let (pa, pb) = (project(&a, g), project(&b, g));
             let (x, y) = map_homography(&h, f64::from(pa.x), f64::from(pa.y)).unwrap();
-            assert!((x as f32 - pb.x).abs() < 0.05 && (y as f32 - pb.y).abs() < 0.05, "{pa} -> ({x}, {y}) vs {pb}");
+            assert!(
+                (x as f32 - pb.x).abs() < 0.05 && (y as f32 - pb.y).abs() < 0.05,
+                "{pa} -> ({x}, {y}) vs {pb}"
+            );
         }
         // The same pose: identity.
         let id = ground_homography(&a, &a, 1280, 720).unwrap();
@@ -263,7 +281,11 @@ mod tests {
             source: BoxSource::Detection,
             corner_covariance: [[0.0; 4]; 4],
         };
-        app.world_mut().write_message(Tracks { frame_id: 0, stamp_s: 0.0, tracks: vec![track(7, 500.0), track(8, 1000.0)] });
+        app.world_mut().write_message(Tracks {
+            frame_id: 0,
+            stamp_s: 0.0,
+            tracks: vec![track(7, 500.0), track(8, 1000.0)],
+        });
         app.world_mut().write_message(frame(1, 510.0));
         app.update();
         let messages = app.world().resource::<bevy::ecs::message::Messages<FlowMeasurements>>();

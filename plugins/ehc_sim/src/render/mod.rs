@@ -964,6 +964,7 @@ mod tests {
             max_exposure_ratio: 100.0,
             max_gain: 32.0,
             elephant_stride_m: 2.0,
+            output: crate::camera::CameraOutput::Pixels,
         }
     }
 

@@ -200,6 +200,7 @@ mod tests {
             max_exposure_ratio: 100.0,
             max_gain: 32.0,
             elephant_stride_m: 2.0,
+            output: crate::camera::CameraOutput::Pixels,
         };
         Sensor::new(&c, ChaCha8Rng::seed_from_u64(1), ChaCha8Rng::seed_from_u64(2))
     }
