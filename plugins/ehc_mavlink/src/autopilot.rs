@@ -1,0 +1,1058 @@
+//! The MAVLink protocol with one autopilot, as plain Rust driven by a clock: no I/O, no Bevy.
+//!
+//! [`AutopilotLink`] takes decoded messages ([`on_message`](AutopilotLink::on_message)),
+//! setpoints and requests from the autonomy, and the time; [`poll`](AutopilotLink::poll)
+//! returns what to send now. What it does (sources in `configs/default.toml`):
+//!
+//! * **Heartbeat** out every `1 / heartbeat_rate_hz` (MAV_TYPE_ONBOARD_CONTROLLER,
+//!   MAV_AUTOPILOT_INVALID: a companion computer, not a second autopilot).
+//! * **Autopilot discovery**: the first HEARTBEAT whose `autopilot` is not INVALID (from
+//!   `target_system` if set) names the target system/component and the firmware (PX4 = 12,
+//!   ArduPilot = 3, unless `autopilot` is forced). Only that component's telemetry is used
+//!   (a gimbal's ATTITUDE is not the vehicle's).
+//! * **Link loss**: no HEARTBEAT from it for `link_timeout_s` → event `fc_link_lost`; the next
+//!   one → `fc_link_restored`.
+//! * **Telemetry**: HEARTBEAT (armed flag, custom mode), GLOBAL_POSITION_INT, ATTITUDE,
+//!   SYS_STATUS, BATTERY_STATUS, EXTENDED_SYS_STATE merged into one [`Telemetry`]; on connect
+//!   the rates are asked for with MAV_CMD_SET_MESSAGE_INTERVAL.
+//! * **Commands** go out one at a time as COMMAND_LONG (the MAVLink command protocol: a
+//!   component handles one command at a time). No COMMAND_ACK within `command_ack_timeout_s`
+//!   → resent with `confirmation` + 1, up to `command_retries` times, then `fc_command_timeout`.
+//!   MAV_RESULT_IN_PROGRESS waits one more timeout without resending; any other result than
+//!   ACCEPTED → `fc_command_rejected` (`fc_mode_refused` for a mode change).
+//! * **Setpoints**: the latest velocity command is streamed at `setpoint_rate_hz` as
+//!   SET_POSITION_TARGET_LOCAL_NED (frame and type mask: [`crate::frames`]) while the autonomy
+//!   refreshed it within `setpoint_hold_s`; then the stream stops and the autopilot's own
+//!   offboard-loss failsafe takes over (PX4 COM_OF_LOSS_T, ArduPilot GUID_TIMEOUT).
+//! * **Arming**, as the simulator does it: a setpoint asking to climb (> 0.1 m/s) while the
+//!   vehicle is landed and disarmed starts the sequence — PX4: keep streaming for
+//!   `offboard_prestream_s` (PX4 refuses OFFBOARD without a setpoint stream), OFFBOARD, arm; the
+//!   climbing setpoints then take off. ArduPilot: GUIDED, arm, MAV_CMD_NAV_TAKEOFF to
+//!   `takeoff_altitude_m` (ArduCopter ignores velocity setpoints on the ground). A step that is
+//!   refused or times out ends the sequence (`fc_arming_failed`); it is tried again after
+//!   `arm_retry_after_s` while the climb is still asked.
+//! * **Mode watch**: armed in our mode and the HEARTBEAT reports another (a pilot took over,
+//!   a failsafe) → `fc_mode_lost`, once; nothing seizes the vehicle back.
+use std::collections::VecDeque;
+
+use ehc_core::messages::{BatteryState, VelocityCommand};
+use mavlink::dialects::common::*;
+use mavlink::{MavHeader, MessageData};
+
+use crate::config::{AutopilotKind, MavlinkConfig};
+use crate::frames::{BodyNedVelocity, type_mask};
+
+/// A climb faster than this, m/s, while landed and disarmed asks for arming (as the simulator).
+pub const ARM_CLIMB_THRESHOLD_M_S: f32 = 0.1;
+
+/// PX4 custom mode: main mode in bits 16..24, sub mode in bits 24..32 (PX4 `px4_custom_mode.h`).
+pub mod px4 {
+    /// `PX4_CUSTOM_MAIN_MODE_AUTO`.
+    pub const MAIN_AUTO: u8 = 4;
+    /// `PX4_CUSTOM_MAIN_MODE_OFFBOARD`.
+    pub const MAIN_OFFBOARD: u8 = 6;
+    /// `PX4_CUSTOM_SUB_MODE_AUTO_LOITER`.
+    pub const SUB_AUTO_LOITER: u8 = 3;
+    /// `PX4_CUSTOM_SUB_MODE_AUTO_RTL`.
+    pub const SUB_AUTO_RTL: u8 = 5;
+    /// `PX4_CUSTOM_SUB_MODE_AUTO_LAND`.
+    pub const SUB_AUTO_LAND: u8 = 6;
+
+    /// The main mode of a HEARTBEAT `custom_mode`.
+    pub fn main_mode(custom_mode: u32) -> u8 {
+        (custom_mode >> 16) as u8
+    }
+    /// The sub mode of a HEARTBEAT `custom_mode`.
+    pub fn sub_mode(custom_mode: u32) -> u8 {
+        (custom_mode >> 24) as u8
+    }
+}
+
+/// ArduCopter flight modes (`Copter::Mode::Number`, ArduPilot `mode.h`).
+pub mod ardupilot {
+    /// GUIDED: the companion computer flies.
+    pub const GUIDED: u32 = 4;
+    /// RTL.
+    pub const RTL: u32 = 6;
+    /// LAND.
+    pub const LAND: u32 = 9;
+}
+
+/// A firmware whose modes we know.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Firmware {
+    /// PX4.
+    Px4,
+    /// ArduPilot.
+    Ardupilot,
+}
+
+impl Firmware {
+    /// Name for events.
+    pub fn name(self) -> &'static str {
+        match self {
+            Firmware::Px4 => "PX4",
+            Firmware::Ardupilot => "ArduPilot",
+        }
+    }
+
+    /// The mode in which a companion computer flies the vehicle.
+    pub fn companion_mode_name(self) -> &'static str {
+        match self {
+            Firmware::Px4 => "OFFBOARD",
+            Firmware::Ardupilot => "GUIDED",
+        }
+    }
+
+    /// Whether `custom_mode` (HEARTBEAT) is the companion mode.
+    pub fn in_companion_mode(self, custom_mode: u32) -> bool {
+        match self {
+            Firmware::Px4 => px4::main_mode(custom_mode) == px4::MAIN_OFFBOARD,
+            Firmware::Ardupilot => custom_mode == ardupilot::GUIDED,
+        }
+    }
+
+    /// MAV_CMD_DO_SET_MODE parameters 1..3 for the companion mode.
+    fn companion_mode_params(self) -> [f32; 3] {
+        let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
+        match self {
+            Firmware::Px4 => [custom, px4::MAIN_OFFBOARD as f32, 0.0],
+            Firmware::Ardupilot => [custom, ardupilot::GUIDED as f32, 0.0],
+        }
+    }
+}
+
+/// The vehicle as its telemetry describes it (SI units, MAVLink frames).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Telemetry {
+    /// WGS84 latitude, degrees (GLOBAL_POSITION_INT).
+    pub lat_deg: f64,
+    /// WGS84 longitude, degrees.
+    pub lon_deg: f64,
+    /// Altitude above mean sea level, metres.
+    pub alt_amsl_m: f64,
+    /// Height above the autopilot's home, metres.
+    pub relative_alt_m: f32,
+    /// Velocity, NED m/s.
+    pub velocity_ned_m_s: [f32; 3],
+    /// Roll, pitch, yaw, radians (ATTITUDE; FRD body relative to NED).
+    pub attitude_rpy_rad: [f32; 3],
+    /// Battery (SYS_STATUS, BATTERY_STATUS).
+    pub battery: BatteryState,
+    /// Motors armed (HEARTBEAT base_mode).
+    pub armed: bool,
+    /// HEARTBEAT custom_mode.
+    pub custom_mode: u32,
+    /// EXTENDED_SYS_STATE landed state, if the autopilot sends it.
+    pub landed_state: Option<MavLandedState>,
+    /// A GLOBAL_POSITION_INT has arrived.
+    pub has_position: bool,
+    /// An ATTITUDE has arrived.
+    pub has_attitude: bool,
+}
+
+impl Telemetry {
+    /// On the ground: EXTENDED_SYS_STATE's landed state where the autopilot sends it, else
+    /// disarmed, or armed below `landed_height_m` above home and slower than 0.3 m/s.
+    pub fn landed(&self, landed_height_m: f32) -> bool {
+        match self.landed_state {
+            Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND) => true,
+            Some(MavLandedState::MAV_LANDED_STATE_UNDEFINED) | None => {
+                let [n, e, d] = self.velocity_ned_m_s;
+                !self.armed || (self.relative_alt_m < landed_height_m && (n * n + e * e + d * d).sqrt() < 0.3)
+            }
+            Some(_) => false,
+        }
+    }
+}
+
+/// Something the autonomy should know, as a `MissionEvent` kind and reason.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LinkEvent {
+    /// `fc_connected`, `fc_link_lost`, `fc_link_restored`, `fc_command_rejected`,
+    /// `fc_command_timeout`, `fc_mode_refused`, `fc_arming_failed`, `fc_armed`, `fc_mode_lost`.
+    pub kind: &'static str,
+    /// Human-readable.
+    pub reason: String,
+}
+
+/// A command the autonomy (or an operator) asks of the autopilot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FlightRequest {
+    /// Arm the motors.
+    Arm,
+    /// Disarm (refused by the autopilot in flight).
+    Disarm,
+    /// Take off to this height above home, metres.
+    Takeoff {
+        /// Metres above home.
+        altitude_m: f32,
+    },
+    /// Land where it is.
+    Land,
+    /// Fly home and land (the autopilot's RTL).
+    ReturnToLaunch,
+    /// Enter OFFBOARD (PX4) / GUIDED (ArduPilot).
+    CompanionMode,
+}
+
+/// Why a command is in the queue, to route its outcome.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Purpose {
+    /// A telemetry rate request.
+    Telemetry,
+    /// A step of the arming sequence.
+    Sequence,
+    /// An explicit [`FlightRequest`].
+    Request,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct PendingCommand {
+    command: MavCmd,
+    params: [f32; 7],
+    purpose: Purpose,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct InFlight {
+    pending: PendingCommand,
+    /// Sends so far (1 = the first).
+    sends: u32,
+    deadline_s: f64,
+}
+
+/// Where the arming sequence is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ArmingStep {
+    /// Not arming.
+    Idle,
+    /// PX4: streaming setpoints before asking for OFFBOARD, since this time.
+    Prestream {
+        /// When the climb was first asked.
+        since_s: f64,
+    },
+    /// Waiting for the mode change's ACK.
+    Mode,
+    /// Waiting for the arm command's ACK.
+    Arm,
+    /// ArduPilot: waiting for the takeoff command's ACK.
+    Takeoff,
+    /// Accepted; waiting for the HEARTBEAT to say armed, until this time.
+    Confirm {
+        /// Give up then.
+        until_s: f64,
+    },
+    /// Failed; no new attempt before this time.
+    Backoff {
+        /// Retry then.
+        until_s: f64,
+    },
+}
+
+/// Counters of what the link did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkCounters {
+    /// Heartbeats sent.
+    pub heartbeats_sent: u64,
+    /// Heartbeats received from the autopilot.
+    pub heartbeats_received: u64,
+    /// Setpoints sent.
+    pub setpoints_sent: u64,
+    /// COMMAND_LONGs sent, resends included.
+    pub commands_sent: u64,
+    /// Commands acknowledged as accepted.
+    pub commands_accepted: u64,
+    /// Commands refused or never acknowledged.
+    pub commands_failed: u64,
+    /// Times the link was lost.
+    pub link_losses: u64,
+}
+
+/// One autopilot, the protocol state with it. See the module docs.
+#[derive(Debug)]
+pub struct AutopilotLink {
+    cfg: MavlinkConfig,
+    started_s: f64,
+    target: Option<(u8, u8)>,
+    firmware: Option<Firmware>,
+    last_heartbeat_s: Option<f64>,
+    link_up: bool,
+    next_heartbeat_s: f64,
+    telemetry: Telemetry,
+    telemetry_fresh: bool,
+    setpoint: Option<(VelocityCommand, f64)>,
+    stream_since_s: Option<f64>,
+    next_setpoint_s: f64,
+    queue: VecDeque<PendingCommand>,
+    in_flight: Option<InFlight>,
+    arming: ArmingStep,
+    mode_lost_reported: bool,
+    was_in_companion_mode: bool,
+    events: Vec<LinkEvent>,
+    counters: LinkCounters,
+}
+
+fn mav_result_name(r: MavResult) -> String {
+    format!("{r:?}")
+}
+
+impl AutopilotLink {
+    /// A link that starts at `now_s` (seconds on any monotonic clock).
+    pub fn new(cfg: MavlinkConfig, now_s: f64) -> Self {
+        Self {
+            cfg,
+            started_s: now_s,
+            target: None,
+            firmware: None,
+            last_heartbeat_s: None,
+            link_up: false,
+            next_heartbeat_s: now_s,
+            telemetry: Telemetry::default(),
+            telemetry_fresh: false,
+            setpoint: None,
+            stream_since_s: None,
+            next_setpoint_s: now_s,
+            queue: VecDeque::new(),
+            in_flight: None,
+            arming: ArmingStep::Idle,
+            mode_lost_reported: false,
+            was_in_companion_mode: false,
+            events: Vec::new(),
+            counters: LinkCounters::default(),
+        }
+    }
+
+    /// The autopilot's system and component id, once heard.
+    pub fn target(&self) -> Option<(u8, u8)> {
+        self.target
+    }
+
+    /// Its firmware, once known.
+    pub fn firmware(&self) -> Option<Firmware> {
+        self.firmware
+    }
+
+    /// Whether its HEARTBEAT is current.
+    pub fn link_up(&self) -> bool {
+        self.link_up
+    }
+
+    /// The merged telemetry so far.
+    pub fn telemetry(&self) -> &Telemetry {
+        &self.telemetry
+    }
+
+    /// The arming sequence's step.
+    pub fn arming(&self) -> ArmingStep {
+        self.arming
+    }
+
+    /// Counters.
+    pub fn counters(&self) -> LinkCounters {
+        self.counters
+    }
+
+    /// Events since the last call.
+    pub fn take_events(&mut self) -> Vec<LinkEvent> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// The telemetry, if position or attitude changed since the last call and both are known.
+    pub fn take_telemetry(&mut self) -> Option<Telemetry> {
+        let t = &self.telemetry;
+        (std::mem::take(&mut self.telemetry_fresh) && t.has_position && t.has_attitude).then_some(*t)
+    }
+
+    fn event(&mut self, kind: &'static str, reason: String) {
+        log::info!(target: "ehc_mavlink", "{kind}: {reason}");
+        self.events.push(LinkEvent { kind, reason });
+    }
+
+    /// A message from the link.
+    pub fn on_message(&mut self, now_s: f64, header: &MavHeader, msg: &MavMessage) {
+        let sys = header.system_id as u8;
+        let comp = header.component_id;
+        if let MavMessage::HEARTBEAT(hb) = msg {
+            self.discover(sys, comp, hb);
+        }
+        if self.target != Some((sys, comp)) {
+            return;
+        }
+        match msg {
+            MavMessage::HEARTBEAT(hb) => self.on_heartbeat(now_s, hb),
+            MavMessage::GLOBAL_POSITION_INT(p) => {
+                let t = &mut self.telemetry;
+                t.lat_deg = f64::from(p.lat) * 1e-7;
+                t.lon_deg = f64::from(p.lon) * 1e-7;
+                t.alt_amsl_m = f64::from(p.alt) * 1e-3;
+                t.relative_alt_m = p.relative_alt as f32 * 1e-3;
+                t.velocity_ned_m_s = [f32::from(p.vx) * 0.01, f32::from(p.vy) * 0.01, f32::from(p.vz) * 0.01];
+                t.has_position = true;
+                self.telemetry_fresh = true;
+            }
+            MavMessage::ATTITUDE(a) => {
+                if [a.roll, a.pitch, a.yaw].iter().all(|v| v.is_finite()) {
+                    self.telemetry.attitude_rpy_rad = [a.roll, a.pitch, a.yaw];
+                    self.telemetry.has_attitude = true;
+                    self.telemetry_fresh = true;
+                }
+            }
+            MavMessage::SYS_STATUS(s) => {
+                let b = &mut self.telemetry.battery;
+                // UINT16_MAX, −1: not known (MAVLink SYS_STATUS field docs).
+                if s.voltage_battery != u16::MAX {
+                    b.voltage_v = f32::from(s.voltage_battery) * 1e-3;
+                }
+                if s.current_battery >= 0 {
+                    b.current_a = f32::from(s.current_battery) * 0.01;
+                }
+                if s.battery_remaining >= 0 {
+                    b.remaining = f32::from(s.battery_remaining) * 0.01;
+                }
+            }
+            MavMessage::BATTERY_STATUS(s) if s.id == 0 => {
+                let b = &mut self.telemetry.battery;
+                if s.current_consumed >= 0 {
+                    b.consumed_mah = s.current_consumed as f32;
+                }
+                let cells: Vec<u16> = s.voltages.iter().copied().filter(|&mv| mv != u16::MAX).collect();
+                if !cells.is_empty() {
+                    b.voltage_v = cells.iter().map(|&mv| f32::from(mv)).sum::<f32>() * 1e-3;
+                }
+                if s.current_battery >= 0 {
+                    b.current_a = f32::from(s.current_battery) * 0.01;
+                }
+                if s.battery_remaining >= 0 {
+                    b.remaining = f32::from(s.battery_remaining) * 0.01;
+                }
+            }
+            MavMessage::EXTENDED_SYS_STATE(s) => self.telemetry.landed_state = Some(s.landed_state),
+            MavMessage::COMMAND_ACK(ack) => self.on_ack(now_s, ack),
+            _ => {}
+        }
+    }
+
+    fn discover(&mut self, sys: u8, comp: u8, hb: &HEARTBEAT_DATA) {
+        if self.target.is_some() || hb.autopilot == MavAutopilot::MAV_AUTOPILOT_INVALID {
+            return;
+        }
+        if self.cfg.target_system != 0 && self.cfg.target_system != sys {
+            return;
+        }
+        let firmware = match (self.cfg.autopilot, hb.autopilot) {
+            (AutopilotKind::Px4, _) => Some(Firmware::Px4),
+            (AutopilotKind::Ardupilot, _) => Some(Firmware::Ardupilot),
+            (AutopilotKind::Auto, MavAutopilot::MAV_AUTOPILOT_PX4) => Some(Firmware::Px4),
+            (AutopilotKind::Auto, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA) => Some(Firmware::Ardupilot),
+            (AutopilotKind::Auto, _) => None,
+        };
+        self.target = Some((sys, comp));
+        self.firmware = firmware;
+        let fw = firmware.map_or_else(
+            || format!("{:?} (modes unknown: set mavlink.autopilot)", hb.autopilot),
+            |f| f.name().to_string(),
+        );
+        self.event("fc_connected", format!("MAVLink autopilot {sys}/{comp}: {fw}, {:?}", hb.mavtype));
+        if self.cfg.telemetry_rate_hz > 0.0 {
+            let fast_us = 1e6 / self.cfg.telemetry_rate_hz;
+            for (id, interval_us) in [
+                (GLOBAL_POSITION_INT_DATA::ID, fast_us),
+                (ATTITUDE_DATA::ID, fast_us),
+                (SYS_STATUS_DATA::ID, 1e6),
+                (BATTERY_STATUS_DATA::ID, 1e6),
+                (EXTENDED_SYS_STATE_DATA::ID, 1e6),
+            ] {
+                self.queue.push_back(PendingCommand {
+                    command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                    params: [id as f32, interval_us as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    purpose: Purpose::Telemetry,
+                });
+            }
+        }
+    }
+
+    fn on_heartbeat(&mut self, now_s: f64, hb: &HEARTBEAT_DATA) {
+        self.counters.heartbeats_received += 1;
+        self.last_heartbeat_s = Some(now_s);
+        if !self.link_up {
+            self.link_up = true;
+            if self.counters.link_losses > 0 {
+                self.event("fc_link_restored", "MAVLink: the autopilot's HEARTBEAT is back".into());
+            }
+        }
+        let was_armed = self.telemetry.armed;
+        self.telemetry.armed = hb.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+        self.telemetry.custom_mode = hb.custom_mode;
+        if let Some(fw) = self.firmware {
+            let ours = fw.in_companion_mode(hb.custom_mode);
+            if ours {
+                self.mode_lost_reported = false;
+            } else if was_armed
+                && self.telemetry.armed
+                && !self.mode_lost_reported
+                && self.was_in_companion_mode
+            {
+                self.mode_lost_reported = true;
+                self.event(
+                    "fc_mode_lost",
+                    format!(
+                        "{} left {} (custom mode {:#x}): the autopilot or a pilot has control",
+                        fw.name(),
+                        fw.companion_mode_name(),
+                        hb.custom_mode
+                    ),
+                );
+            }
+            self.was_in_companion_mode = ours;
+        }
+        if self.telemetry.armed && !was_armed {
+            self.event("fc_armed", "MAVLink: the autopilot reports armed".into());
+        }
+    }
+
+    fn on_ack(&mut self, now_s: f64, ack: &COMMAND_ACK_DATA) {
+        let Some(mut f) = self.in_flight else { return };
+        if ack.command != f.pending.command {
+            return;
+        }
+        match ack.result {
+            MavResult::MAV_RESULT_ACCEPTED => {
+                self.in_flight = None;
+                self.counters.commands_accepted += 1;
+                self.command_done(now_s, f.pending, Ok(()));
+            }
+            MavResult::MAV_RESULT_IN_PROGRESS => {
+                f.deadline_s = now_s + self.cfg.command_ack_timeout_s;
+                self.in_flight = Some(f);
+            }
+            other => {
+                self.in_flight = None;
+                self.counters.commands_failed += 1;
+                self.command_done(now_s, f.pending, Err(format!("refused: {}", mav_result_name(other))));
+            }
+        }
+    }
+
+    fn command_done(&mut self, now_s: f64, cmd: PendingCommand, outcome: Result<(), String>) {
+        let is_mode = cmd.command == MavCmd::MAV_CMD_DO_SET_MODE;
+        if let Err(why) = &outcome {
+            let kind = match (is_mode, why.starts_with("refused")) {
+                (true, _) => "fc_mode_refused",
+                (false, true) => "fc_command_rejected",
+                (false, false) => "fc_command_timeout",
+            };
+            self.event(kind, format!("{:?} {why}", cmd.command));
+        }
+        if cmd.purpose != Purpose::Sequence {
+            return;
+        }
+        let fw = self.firmware;
+        match (outcome, self.arming, fw) {
+            (Err(why), step, _) => {
+                self.arming = ArmingStep::Backoff { until_s: now_s + self.cfg.arm_retry_after_s };
+                self.event(
+                    "fc_arming_failed",
+                    format!(
+                        "arming sequence stopped at {step:?}: {:?} {why}; retrying in {} s",
+                        cmd.command, self.cfg.arm_retry_after_s
+                    ),
+                );
+            }
+            (Ok(()), ArmingStep::Mode, _) => {
+                self.arming = ArmingStep::Arm;
+                self.push_front(
+                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    Purpose::Sequence,
+                );
+            }
+            (Ok(()), ArmingStep::Arm, Some(Firmware::Ardupilot)) => {
+                self.arming = ArmingStep::Takeoff;
+                let p = self.takeoff_params(self.cfg.takeoff_altitude_m);
+                self.push_front(MavCmd::MAV_CMD_NAV_TAKEOFF, p, Purpose::Sequence);
+            }
+            (Ok(()), ArmingStep::Arm | ArmingStep::Takeoff, _) => {
+                self.arming = ArmingStep::Confirm { until_s: now_s + self.cfg.arm_retry_after_s };
+            }
+            _ => {}
+        }
+    }
+
+    fn push_front(&mut self, command: MavCmd, params: [f32; 7], purpose: Purpose) {
+        self.queue.push_front(PendingCommand { command, params, purpose });
+    }
+
+    /// MAV_CMD_NAV_TAKEOFF parameters: param7 is the altitude — above home for ArduPilot in
+    /// GUIDED, AMSL for PX4 (home AMSL = GLOBAL_POSITION_INT alt − relative_alt).
+    fn takeoff_params(&self, altitude_m: f32) -> [f32; 7] {
+        let alt = match self.firmware {
+            Some(Firmware::Px4) => {
+                let home_amsl = self.telemetry.alt_amsl_m - f64::from(self.telemetry.relative_alt_m);
+                (home_amsl + f64::from(altitude_m)) as f32
+            }
+            _ => altitude_m,
+        };
+        [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, alt]
+    }
+
+    /// The latest velocity command from the autonomy.
+    pub fn set_setpoint(&mut self, now_s: f64, cmd: VelocityCommand) {
+        if cmd.is_finite() {
+            self.setpoint = Some((cmd, now_s));
+        }
+    }
+
+    /// Queue a request; `Err` says why it cannot be sent (no autopilot, unknown firmware).
+    pub fn request(&mut self, req: FlightRequest) -> Result<(), String> {
+        if self.target.is_none() {
+            return Err(format!("{req:?}: no autopilot heard yet"));
+        }
+        let fw = self
+            .firmware
+            .ok_or_else(|| format!("{req:?}: the autopilot's firmware is unknown (set mavlink.autopilot)"));
+        let (command, params) = match req {
+            FlightRequest::Arm => (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            FlightRequest::Disarm => (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0; 7]),
+            FlightRequest::Takeoff { altitude_m } => {
+                (MavCmd::MAV_CMD_NAV_TAKEOFF, self.takeoff_params(altitude_m))
+            }
+            FlightRequest::Land => {
+                (MavCmd::MAV_CMD_NAV_LAND, [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN])
+            }
+            FlightRequest::ReturnToLaunch => (MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
+            FlightRequest::CompanionMode => {
+                let [a, b, c] = fw?.companion_mode_params();
+                (MavCmd::MAV_CMD_DO_SET_MODE, [a, b, c, 0.0, 0.0, 0.0, 0.0])
+            }
+        };
+        self.queue.push_back(PendingCommand { command, params, purpose: Purpose::Request });
+        Ok(())
+    }
+
+    fn setpoint_live(&self, now_s: f64) -> Option<VelocityCommand> {
+        self.setpoint.filter(|(_, at)| now_s - at <= self.cfg.setpoint_hold_s).map(|(c, _)| c)
+    }
+
+    /// Advance to `now_s`: timeouts, the arming sequence; returns the messages to send now.
+    pub fn poll(&mut self, now_s: f64) -> Vec<MavMessage> {
+        let mut out = Vec::new();
+        // Link loss.
+        if self.link_up && self.last_heartbeat_s.is_some_and(|t| now_s - t > self.cfg.link_timeout_s) {
+            self.link_up = false;
+            self.counters.link_losses += 1;
+            let silent = now_s - self.last_heartbeat_s.unwrap_or(now_s);
+            let (sys, comp) = self.target.unwrap_or((0, 0));
+            self.event(
+                "fc_link_lost",
+                format!("MAVLink: no HEARTBEAT from autopilot {sys}/{comp} for {silent:.1} s"),
+            );
+        }
+        // Heartbeat.
+        if now_s >= self.next_heartbeat_s {
+            self.next_heartbeat_s = advance(self.next_heartbeat_s, 1.0 / self.cfg.heartbeat_rate_hz, now_s);
+            self.counters.heartbeats_sent += 1;
+            out.push(MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode: 0,
+                mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                base_mode: MavModeFlag::empty(),
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            }));
+        }
+        let Some((target_sys, target_comp)) = self.target else { return out };
+        // Setpoint stream.
+        let live = self.setpoint_live(now_s);
+        match live {
+            Some(cmd) => {
+                if self.stream_since_s.is_none() {
+                    self.stream_since_s = Some(now_s);
+                    self.next_setpoint_s = now_s;
+                }
+                if now_s >= self.next_setpoint_s {
+                    self.next_setpoint_s =
+                        advance(self.next_setpoint_s, 1.0 / self.cfg.setpoint_rate_hz, now_s);
+                    self.counters.setpoints_sent += 1;
+                    out.push(self.setpoint_message(now_s, target_sys, target_comp, &cmd));
+                }
+            }
+            None => self.stream_since_s = None,
+        }
+        self.step_arming(now_s, live);
+        // Commands: resend or give up on the one in flight, else start the next.
+        if let Some(mut f) = self.in_flight
+            && now_s >= f.deadline_s
+        {
+            if f.sends > self.cfg.command_retries {
+                self.in_flight = None;
+                self.counters.commands_failed += 1;
+                let why = format!("not acknowledged after {} sends", f.sends);
+                self.command_done(now_s, f.pending, Err(why));
+            } else {
+                f.sends += 1;
+                f.deadline_s = now_s + self.cfg.command_ack_timeout_s;
+                self.in_flight = Some(f);
+                out.push(self.command_message(target_sys, target_comp, &f));
+            }
+        }
+        if self.in_flight.is_none()
+            && let Some(pending) = self.queue.pop_front()
+        {
+            let f = InFlight { pending, sends: 1, deadline_s: now_s + self.cfg.command_ack_timeout_s };
+            self.in_flight = Some(f);
+            out.push(self.command_message(target_sys, target_comp, &f));
+        }
+        out
+    }
+
+    fn step_arming(&mut self, now_s: f64, live: Option<VelocityCommand>) {
+        let Some(fw) = self.firmware else { return };
+        let wants_climb = live.is_some_and(|c| c.up_m_s > ARM_CLIMB_THRESHOLD_M_S);
+        let landed_disarmed = !self.telemetry.armed && self.telemetry.landed(self.cfg.landed_height_m);
+        match self.arming {
+            ArmingStep::Idle
+                if wants_climb && landed_disarmed && self.link_up && self.telemetry.has_position =>
+            {
+                match fw {
+                    Firmware::Px4 => {
+                        self.arming = ArmingStep::Prestream { since_s: self.stream_since_s.unwrap_or(now_s) }
+                    }
+                    Firmware::Ardupilot => self.start_mode_change(fw),
+                }
+            }
+            ArmingStep::Prestream { since_s } => {
+                if !wants_climb {
+                    self.arming = ArmingStep::Idle;
+                } else if now_s - since_s >= self.cfg.offboard_prestream_s {
+                    self.start_mode_change(fw);
+                }
+            }
+            ArmingStep::Confirm { until_s } => {
+                if self.telemetry.armed {
+                    self.arming = ArmingStep::Idle;
+                } else if now_s >= until_s {
+                    self.arming = ArmingStep::Backoff { until_s: now_s + self.cfg.arm_retry_after_s };
+                    self.event(
+                        "fc_arming_failed",
+                        "arm accepted but the HEARTBEAT still says disarmed".into(),
+                    );
+                }
+            }
+            ArmingStep::Backoff { until_s } if now_s >= until_s => self.arming = ArmingStep::Idle,
+            _ => {}
+        }
+    }
+
+    fn start_mode_change(&mut self, fw: Firmware) {
+        let [a, b, c] = fw.companion_mode_params();
+        self.arming = ArmingStep::Mode;
+        self.push_front(MavCmd::MAV_CMD_DO_SET_MODE, [a, b, c, 0.0, 0.0, 0.0, 0.0], Purpose::Sequence);
+    }
+
+    // MAV_FRAME_BODY_NED is marked superseded by BODY_FRD in the common dialect, but BODY_FRD
+    // tilts with the body and ArduPilot does not take it here; see `crate::frames`.
+    #[allow(deprecated)]
+    fn setpoint_message(&self, now_s: f64, sys: u8, comp: u8, cmd: &VelocityCommand) -> MavMessage {
+        let v = BodyNedVelocity::from(cmd);
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+            time_boot_ms: self.boot_ms(now_s),
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            vx: v.vx_m_s,
+            vy: v.vy_m_s,
+            vz: v.vz_m_s,
+            afx: 0.0,
+            afy: 0.0,
+            afz: 0.0,
+            yaw: 0.0,
+            yaw_rate: v.yaw_rate_rad_s,
+            type_mask: PositionTargetTypemask::from_bits_truncate(type_mask::VELOCITY_AND_YAW_RATE),
+            target_system: sys,
+            target_component: comp,
+            coordinate_frame: MavFrame::MAV_FRAME_BODY_NED,
+        })
+    }
+
+    fn command_message(&self, sys: u8, comp: u8, f: &InFlight) -> MavMessage {
+        let p = f.pending.params;
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            command: f.pending.command,
+            target_system: sys,
+            target_component: comp,
+            // MAVLink command protocol: 0 on the first send, +1 on each resend.
+            confirmation: (f.sends - 1).min(255) as u8,
+        })
+    }
+
+    fn boot_ms(&self, now_s: f64) -> u32 {
+        ((now_s - self.started_s).max(0.0) * 1e3) as u64 as u32
+    }
+}
+
+/// The next tick of a periodic schedule after `now_s`, without bursts after a stall.
+fn advance(next_s: f64, period_s: f64, now_s: f64) -> f64 {
+    let n = next_s + period_s;
+    if n <= now_s { now_s + period_s } else { n }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const AP: MavHeader = MavHeader { system_id: 1, component_id: 1, sequence: 0 };
+
+    fn heartbeat(autopilot: MavAutopilot, armed: bool, custom_mode: u32) -> MavMessage {
+        let mut base_mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if armed {
+            base_mode |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode,
+            mavtype: MavType::MAV_TYPE_HEXAROTOR,
+            autopilot,
+            base_mode,
+            system_status: MavState::MAV_STATE_STANDBY,
+            mavlink_version: 3,
+        })
+    }
+
+    fn on_pad() -> MavMessage {
+        MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            lat: 79_570_000,
+            lon: 807_600_000,
+            alt: 150_000,
+            relative_alt: 0,
+            ..Default::default()
+        })
+    }
+
+    fn ack(command: MavCmd, result: MavResult) -> MavMessage {
+        MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command, result })
+    }
+
+    fn commands(out: &[MavMessage]) -> Vec<COMMAND_LONG_DATA> {
+        out.iter()
+            .filter_map(|m| match m {
+                MavMessage::COMMAND_LONG(c) => Some(c.clone()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn cfg() -> MavlinkConfig {
+        MavlinkConfig { telemetry_rate_hz: 0.0, ..Default::default() }
+    }
+
+    /// A minimal autopilot: heartbeats at 1 Hz, a position on the pad, and `answer` for each
+    /// COMMAND_LONG (None: no ACK). Runs `link` from `t0` to `t1` in 10 ms ticks.
+    fn fly(
+        link: &mut AutopilotLink,
+        t0: f64,
+        t1: f64,
+        autopilot: MavAutopilot,
+        setpoint: Option<VelocityCommand>,
+        answer: &mut dyn FnMut(&COMMAND_LONG_DATA) -> Option<MavResult>,
+    ) -> Vec<(f64, MavMessage)> {
+        let mut sent = Vec::new();
+        let mut t = t0;
+        let mut next_hb = t0;
+        let mut armed = false;
+        let mut mode = 0;
+        while t < t1 {
+            if t >= next_hb {
+                next_hb += 1.0;
+                link.on_message(t, &AP, &heartbeat(autopilot, armed, mode));
+                link.on_message(t, &AP, &on_pad());
+            }
+            if let Some(sp) = setpoint {
+                link.set_setpoint(t, sp);
+            }
+            for m in link.poll(t) {
+                if let MavMessage::COMMAND_LONG(c) = &m
+                    && let Some(result) = answer(c)
+                {
+                    if result == MavResult::MAV_RESULT_ACCEPTED {
+                        match c.command {
+                            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => armed = c.param1 == 1.0,
+                            MavCmd::MAV_CMD_DO_SET_MODE => mode = c.param2 as u32,
+                            _ => {}
+                        }
+                    }
+                    link.on_message(t, &AP, &ack(c.command, result));
+                }
+                sent.push((t, m));
+            }
+            t += 0.01;
+        }
+        sent
+    }
+
+    const CLIMB: VelocityCommand =
+        VelocityCommand { forward_m_s: 0.0, right_m_s: 0.0, up_m_s: 1.0, yaw_rate_rad_s: 0.0 };
+
+    #[test]
+    fn heartbeats_at_1_hz_and_link_loss_then_restore() {
+        let mut link = AutopilotLink::new(cfg(), 0.0);
+        let out = fly(&mut link, 0.0, 5.0, MavAutopilot::MAV_AUTOPILOT_PX4, None, &mut |_| None);
+        let hbs = out.iter().filter(|(_, m)| matches!(m, MavMessage::HEARTBEAT(_))).count();
+        assert_eq!(hbs, 5, "one per second over 5 s");
+        let ev = link.take_events();
+        assert_eq!(ev[0].kind, "fc_connected");
+        assert!(ev[0].reason.contains("PX4"), "{ev:?}");
+        assert_eq!(link.firmware(), Some(Firmware::Px4));
+        // Silence: the last heartbeat was at t = 4 s; lost once 3 s have passed, not before.
+        for t in [5.0, 6.0, 6.99] {
+            link.poll(t);
+        }
+        assert!(link.take_events().is_empty() && link.link_up());
+        link.poll(7.02);
+        let ev = link.take_events();
+        assert_eq!(ev.len(), 1);
+        assert_eq!(ev[0].kind, "fc_link_lost");
+        assert!(ev[0].reason.contains("3.0 s"), "{ev:?}");
+        link.poll(8.0);
+        assert!(link.take_events().is_empty(), "reported once");
+        link.on_message(9.0, &AP, &heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, false, 0));
+        assert_eq!(link.take_events()[0].kind, "fc_link_restored");
+        assert_eq!(link.counters().link_losses, 1);
+    }
+
+    #[test]
+    fn ardupilot_climb_on_the_pad_sets_guided_arms_and_takes_off() {
+        let mut link = AutopilotLink::new(cfg(), 0.0);
+        let out =
+            fly(&mut link, 0.0, 3.0, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA, Some(CLIMB), &mut |_| {
+                Some(MavResult::MAV_RESULT_ACCEPTED)
+            });
+        let cmds = commands(&out.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>());
+        let seq: Vec<MavCmd> = cmds.iter().map(|c| c.command).collect();
+        assert_eq!(
+            seq,
+            [MavCmd::MAV_CMD_DO_SET_MODE, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavCmd::MAV_CMD_NAV_TAKEOFF]
+        );
+        assert_eq!((cmds[0].param1, cmds[0].param2), (1.0, ardupilot::GUIDED as f32));
+        assert_eq!(cmds[1].param1, 1.0);
+        assert_eq!(cmds[2].param7, 5.0, "takeoff altitude above home");
+        assert!(cmds.iter().all(|c| (c.target_system, c.target_component, c.confirmation) == (1, 1, 0)));
+        // Setpoints streamed throughout at 20 Hz.
+        let sp: Vec<f64> = out
+            .iter()
+            .filter_map(|(t, m)| matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)).then_some(*t))
+            .collect();
+        assert!((58..=61).contains(&sp.len()), "{} setpoints in 3 s", sp.len());
+        let MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) =
+            &out.iter().find(|(_, m)| matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_))).unwrap().1
+        else {
+            unreachable!()
+        };
+        assert_eq!(s.type_mask.bits(), 1479);
+        assert_eq!(s.vz, -1.0, "climb is negative down");
+        let kinds: Vec<&str> = link.take_events().iter().map(|e| e.kind).collect();
+        assert!(kinds.contains(&"fc_armed"), "{kinds:?}");
+        assert_eq!(link.arming(), ArmingStep::Idle, "armed: sequence done");
+    }
+
+    #[test]
+    fn px4_streams_before_offboard_and_a_refused_mode_is_reported_and_retried_later() {
+        let mut link = AutopilotLink::new(cfg(), 0.0);
+        let mut first_mode_at = None;
+        let out = fly(&mut link, 0.0, 7.0, MavAutopilot::MAV_AUTOPILOT_PX4, Some(CLIMB), &mut |c| {
+            Some(if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
+                MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+            } else {
+                MavResult::MAV_RESULT_ACCEPTED
+            })
+        });
+        for (t, m) in &out {
+            if let MavMessage::COMMAND_LONG(c) = m {
+                assert_eq!(c.command, MavCmd::MAV_CMD_DO_SET_MODE, "never arms without the mode");
+                assert_eq!(c.param2, px4::MAIN_OFFBOARD as f32);
+                first_mode_at.get_or_insert(*t);
+            }
+        }
+        let first = first_mode_at.unwrap();
+        assert!((1.0..1.1).contains(&first), "OFFBOARD asked after {first} s of streaming");
+        let modes = commands(&out.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>()).len();
+        assert_eq!(modes, 2, "refused at ~1 s, retried after arm_retry_after_s (5 s) + prestream");
+        let ev = link.take_events();
+        let refused: Vec<&LinkEvent> = ev.iter().filter(|e| e.kind == "fc_mode_refused").collect();
+        assert_eq!(refused.len(), 2);
+        assert!(refused[0].reason.contains("TEMPORARILY_REJECTED"), "{refused:?}");
+        assert!(ev.iter().any(|e| e.kind == "fc_arming_failed"));
+    }
+
+    #[test]
+    fn unacknowledged_commands_are_resent_then_reported() {
+        let mut link = AutopilotLink::new(cfg(), 0.0);
+        fly(&mut link, 0.0, 0.05, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA, None, &mut |_| None);
+        link.take_events();
+        link.request(FlightRequest::Land).unwrap();
+        let out = fly(&mut link, 0.05, 6.0, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA, None, &mut |_| None);
+        let cmds: Vec<(f64, u8)> = out
+            .iter()
+            .filter_map(|(t, m)| match m {
+                MavMessage::COMMAND_LONG(c) => Some((*t, c.confirmation)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(cmds.iter().map(|c| c.1).collect::<Vec<_>>(), [0, 1, 2, 3], "first send + 3 retries");
+        for w in cmds.windows(2) {
+            assert!((w[1].0 - w[0].0 - 1.0).abs() < 0.02, "1 s ACK timeout: {cmds:?}");
+        }
+        let ev = link.take_events();
+        assert_eq!(ev.len(), 1, "{ev:?}");
+        assert_eq!(ev[0].kind, "fc_command_timeout");
+        assert!(ev[0].reason.contains("MAV_CMD_NAV_LAND") && ev[0].reason.contains("4 sends"), "{ev:?}");
+        // In progress: wait, do not resend.
+        link.request(FlightRequest::ReturnToLaunch).unwrap();
+        let out = link.poll(6.5);
+        assert_eq!(commands(&out).len(), 1);
+        link.on_message(
+            6.6,
+            &AP,
+            &ack(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, MavResult::MAV_RESULT_IN_PROGRESS),
+        );
+        assert!(commands(&link.poll(7.55)).is_empty(), "deadline moved by IN_PROGRESS");
+        link.on_message(7.6, &AP, &ack(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, MavResult::MAV_RESULT_ACCEPTED));
+        assert!(commands(&link.poll(9.0)).is_empty());
+        assert_eq!(link.counters().commands_accepted, 1);
+    }
+
+    #[test]
+    fn the_stream_stops_when_the_autonomy_does_and_telemetry_only_from_the_autopilot() {
+        let mut link = AutopilotLink::new(cfg(), 0.0);
+        fly(&mut link, 0.0, 0.05, MavAutopilot::MAV_AUTOPILOT_PX4, None, &mut |_| None);
+        link.set_setpoint(0.1, VelocityCommand { forward_m_s: 2.0, ..Default::default() });
+        let n = |out: &[MavMessage]| {
+            out.iter().filter(|m| matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_))).count()
+        };
+        let mut streamed = 0;
+        let mut t = 0.1;
+        while t < 2.0 {
+            streamed += n(&link.poll(t));
+            t += 0.01;
+        }
+        assert!((10..=12).contains(&streamed), "0.5 s hold at 20 Hz: {streamed}");
+        // A gimbal's ATTITUDE (component 154) is not the vehicle's.
+        let gimbal = MavHeader { system_id: 1, component_id: 154, sequence: 0 };
+        link.on_message(
+            2.0,
+            &gimbal,
+            &MavMessage::ATTITUDE(ATTITUDE_DATA { yaw: 1.0, ..Default::default() }),
+        );
+        assert!(!link.telemetry().has_attitude);
+        link.on_message(2.0, &AP, &MavMessage::ATTITUDE(ATTITUDE_DATA { yaw: 1.0, ..Default::default() }));
+        assert_eq!(link.telemetry().attitude_rpy_rad, [0.0, 0.0, 1.0]);
+        assert!(link.take_telemetry().is_some());
+        assert!(link.take_telemetry().is_none(), "nothing new");
+    }
+}
