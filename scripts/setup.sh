@@ -62,3 +62,24 @@ if [ ! -f "$ort_lib" ]; then
     rm -f "$wheel"
     echo "setup: ONNX Runtime at $ort_lib" >&2
 fi
+
+# pymavlink (PyPI), pinned in scripts/requirements-pymavlink.txt, in a virtual environment of its
+# own: the MAVLink backend's test plays the autopilot with it (plugins/ehc_mavlink/tests/), and
+# finds it at vendor/pymavlink-venv/bin/python (or $EHC_PYTHON). Nothing is fetched when the
+# venv already has the pinned version.
+pymavlink_venv="vendor/pymavlink-venv"
+pymavlink_want="$(grep -E '^pymavlink==' scripts/requirements-pymavlink.txt | cut -d= -f3)"
+pymavlink_have="$("$pymavlink_venv/bin/python" -c 'import importlib.metadata as m; print(m.version("pymavlink"))' 2>/dev/null || true)"
+if [ "$pymavlink_have" != "$pymavlink_want" ]; then
+    echo "setup: installing pymavlink $pymavlink_want into $pymavlink_venv" >&2
+    python3 -m venv "$pymavlink_venv" || {
+        echo "setup: 'python3 -m venv' failed; install python3-venv (scripts/apt-packages.txt)" >&2
+        exit 1
+    }
+    "$pymavlink_venv/bin/pip" install --quiet --disable-pip-version-check --no-input \
+        -r scripts/requirements-pymavlink.txt
+    "$pymavlink_venv/bin/python" -c 'import pymavlink.mavutil' || {
+        echo "setup: pymavlink installed into $pymavlink_venv but does not import" >&2
+        exit 1
+    }
+fi

@@ -43,7 +43,8 @@ pub struct MavlinkConfig {
     /// A setpoint is streamed for this long after the autonomy last sent one, seconds; then
     /// the stream stops and the autopilot's own offboard-loss failsafe takes over.
     pub setpoint_hold_s: f64,
-    /// PX4 accepts OFFBOARD only while setpoints already stream: stream this long first, seconds.
+    /// PX4 accepts OFFBOARD only after setpoints have streamed "for more than a second" (PX4
+    /// docs, Offboard Mode): stream this long first, seconds.
     pub offboard_prestream_s: f64,
     /// Wait this long for a COMMAND_ACK before resending a COMMAND_LONG, seconds.
     pub command_ack_timeout_s: f64,
@@ -72,7 +73,7 @@ impl Default for MavlinkConfig {
             link_timeout_s: 3.0,
             setpoint_rate_hz: 20.0,
             setpoint_hold_s: 0.5,
-            offboard_prestream_s: 1.0,
+            offboard_prestream_s: 1.5,
             command_ack_timeout_s: 1.0,
             command_retries: 3,
             arm_retry_after_s: 5.0,
@@ -131,7 +132,8 @@ impl std::str::FromStr for Connection {
             "udpin" | "udpout" => {
                 let addr: SocketAddr =
                     rest.parse().map_err(|_| err("not an IP address and port, e.g. 127.0.0.1:14550"))?;
-                if addr.port() == 0 {
+                // `udpin` may bind port 0 (any free port: tests); nobody listens on port 0.
+                if scheme == "udpout" && addr.port() == 0 {
                     return Err(err("port 0"));
                 }
                 Ok(if scheme == "udpin" { Connection::UdpIn(addr) } else { Connection::UdpOut(addr) })
@@ -206,7 +208,7 @@ mod tests {
         for (bad, why) in [
             ("tcp:1.2.3.4:5", "unknown scheme"),
             ("udpin:localhost", "not an IP"),
-            ("udpin:127.0.0.1:0", "port 0"),
+            ("udpout:127.0.0.1:0", "port 0"),
             ("serial:/dev/ttyUSB0", "no baud rate"),
             ("serial:/dev/ttyUSB0:fast", "not a number"),
             ("serial::57600", "empty device path"),

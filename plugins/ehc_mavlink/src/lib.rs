@@ -42,7 +42,7 @@
 //! `connection = "udpin:0.0.0.0:14540"`, `system_id = 1`, `component_id = 191`,
 //! `target_system = 0` (first autopilot heard), `autopilot = "auto"`, `heartbeat_rate_hz = 1`,
 //! `link_timeout_s = 3`, `setpoint_rate_hz = 20`, `setpoint_hold_s = 0.5`,
-//! `offboard_prestream_s = 1`, `command_ack_timeout_s = 1`, `command_retries = 3`,
+//! `offboard_prestream_s = 1.5`, `command_ack_timeout_s = 1`, `command_retries = 3`,
 //! `arm_retry_after_s = 5`, `takeoff_altitude_m = 5`, `telemetry_rate_hz = 10`,
 //! `landed_height_m = 0.3`.
 //!
