@@ -8,6 +8,7 @@ use ehc_core::{CoreConfig, world::WorldConfig};
 use ehc_detector::DetectorConfig;
 use ehc_flight::FlightEnvelope;
 use ehc_gps::GpsConfig;
+use ehc_mavlink::MavlinkConfig;
 use ehc_mission::{GroundBaseConfig, MissionConfig};
 use ehc_pid::ServoConfig;
 use ehc_sim::SimConfig;
@@ -63,6 +64,8 @@ pub struct EhcConfig {
     pub association: AssociationConfig,
     /// `[flight]`.
     pub flight: FlightEnvelope,
+    /// `[mavlink]`: the hardware flight controller (unused by `ehc sim`).
+    pub mavlink: MavlinkConfig,
     /// `[mission]`.
     pub mission: MissionConfig,
     /// `[servo]`.
@@ -103,6 +106,7 @@ impl Validate for EhcConfig {
         v.section("tracker", &self.tracker);
         v.section("association", &self.association);
         v.section("flight", &self.flight);
+        v.section("mavlink", &self.mavlink);
         v.section("mission", &self.mission);
         v.section("servo", &self.servo);
         v.section("sim", &self.sim);

@@ -43,6 +43,21 @@ fn autonomy_crates_do_not_depend_on_the_simulator() {
     }
 }
 
+/// Hardware backends: they talk to devices, never to the simulator or the autonomy's logic.
+const HARDWARE_BACKENDS: [&str; 1] = ["ehc_mavlink"];
+
+#[test]
+fn hardware_backends_depend_on_neither_the_simulator_nor_the_mission() {
+    for krate in HARDWARE_BACKENDS {
+        let deps = dependencies(krate);
+        assert_eq!(deps.first().map(String::as_str), Some(krate), "cargo tree listed {deps:?}");
+        for banned in ["ehc_sim", "bevy_rapier3d", "rapier3d", "ehc_mission", "ehc_pid", "opencv"] {
+            assert!(!deps.iter().any(|d| d == banned), "{krate} depends on {banned}");
+        }
+        assert!(deps.iter().any(|d| d == "ehc_core"), "{krate} should build on ehc_core");
+    }
+}
+
 #[test]
 fn the_app_uses_the_simulator_only_as_a_backend() {
     let deps = dependencies("ehc_sim");

@@ -40,3 +40,10 @@ fn tracker_defaults_in_the_file_are_the_benchmarked_ones() {
     let cfg = load(&default_config_path(), None).unwrap();
     assert_eq!(cfg.tracker, ehc_tracker::FlowConfig::default());
 }
+
+#[test]
+fn mavlink_defaults_in_the_file_are_the_crates() {
+    // The `[mavlink]` comments cite the sources of `MavlinkConfig::default()`.
+    let cfg = load(&default_config_path(), None).unwrap();
+    assert_eq!(cfg.mavlink, ehc_mavlink::MavlinkConfig::default());
+}

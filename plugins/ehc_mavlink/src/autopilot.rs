@@ -980,9 +980,9 @@ mod tests {
             }
         }
         let first = first_mode_at.unwrap();
-        assert!((1.0..1.1).contains(&first), "OFFBOARD asked after {first} s of streaming");
+        assert!((1.5..1.6).contains(&first), "OFFBOARD asked after {first} s of streaming (1.5 s prestream)");
         let modes = commands(&out.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>()).len();
-        assert_eq!(modes, 2, "refused at ~1 s, retried after arm_retry_after_s (5 s) + prestream");
+        assert_eq!(modes, 2, "refused at 1.5 s, retried after arm_retry_after_s (5 s)");
         let ev = link.take_events();
         let refused: Vec<&LinkEvent> = ev.iter().filter(|e| e.kind == "fc_mode_refused").collect();
         assert_eq!(refused.len(), 2);

@@ -22,6 +22,9 @@ use crate::transport::{Transport, TransportError};
 /// setpoint stream and command timeouts, milliseconds.
 const READ_TIMEOUT: Duration = Duration::from_millis(5);
 
+/// Messages from the I/O thread that may wait for the app (about 10 s of telemetry).
+const FROM_LINK_CAPACITY: usize = 512;
+
 /// How often the thread reports [`MavlinkStatus`].
 const STATUS_PERIOD_S: f64 = 0.2;
 
@@ -119,7 +122,8 @@ impl MavlinkLink {
         let transport = Transport::open(&connection, READ_TIMEOUT)?;
         let local_addr = transport.local_addr();
         let (to, to_rx) = crossbeam_channel::unbounded();
-        let (from_tx, from) = crossbeam_channel::unbounded();
+        // Bounded: an app that stops stepping loses telemetry, not memory.
+        let (from_tx, from) = crossbeam_channel::bounded(FROM_LINK_CAPACITY);
         let stop = Arc::new(AtomicBool::new(false));
         let thread_stop = stop.clone();
         let thread_cfg = cfg.clone();
@@ -199,10 +203,10 @@ fn io_loop(
             }
         }
         for e in link.take_events() {
-            let _ = from_tx.send(FromLink::Event(e));
+            let _ = from_tx.try_send(FromLink::Event(e));
         }
         if let Some(tel) = link.take_telemetry() {
-            let _ = from_tx.send(FromLink::Telemetry(tel));
+            let _ = from_tx.try_send(FromLink::Telemetry(tel));
         }
         if t >= next_status_s {
             next_status_s = t + STATUS_PERIOD_S;
@@ -214,7 +218,7 @@ fn io_loop(
             status.arming = format!("{:?}", link.arming());
             status.counters = link.counters();
             status.decoder = decoder.stats();
-            let _ = from_tx.send(FromLink::Status(Box::new(status.clone())));
+            let _ = from_tx.try_send(FromLink::Status(Box::new(status.clone())));
         }
     }
 }
