@@ -391,12 +391,10 @@ impl AutopilotLink {
                 t.has_position = true;
                 self.telemetry_fresh = true;
             }
-            MavMessage::ATTITUDE(a) => {
-                if [a.roll, a.pitch, a.yaw].iter().all(|v| v.is_finite()) {
-                    self.telemetry.attitude_rpy_rad = [a.roll, a.pitch, a.yaw];
-                    self.telemetry.has_attitude = true;
-                    self.telemetry_fresh = true;
-                }
+            MavMessage::ATTITUDE(a) if [a.roll, a.pitch, a.yaw].iter().all(|v| v.is_finite()) => {
+                self.telemetry.attitude_rpy_rad = [a.roll, a.pitch, a.yaw];
+                self.telemetry.has_attitude = true;
+                self.telemetry_fresh = true;
             }
             MavMessage::SYS_STATUS(s) => {
                 let b = &mut self.telemetry.battery;

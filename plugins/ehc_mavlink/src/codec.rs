@@ -87,7 +87,7 @@ enum Step {
     /// Drop this many bytes (not a frame here).
     Skip(usize),
     /// A frame of this many bytes: deliver it (if decoded) and consume it.
-    Frame(usize, Option<Decoded>),
+    Frame(usize, Option<Box<Decoded>>),
 }
 
 impl FrameDecoder {
@@ -128,7 +128,7 @@ impl FrameDecoder {
                 Step::Frame(n, decoded) => {
                     if let Some(d) = decoded {
                         self.stats.frames += 1;
-                        out.push(d);
+                        out.push(*d);
                     }
                     start += n;
                 }
@@ -187,11 +187,11 @@ fn step(stats: &mut DecoderStats, rest: &[u8]) -> Step {
     match MavMessage::parse(version, id, payload) {
         Ok(message) => Step::Frame(
             total,
-            Some(Decoded {
+            Some(Box::new(Decoded {
                 header: MavHeader { system_id: sys.into(), component_id: comp, sequence: seq },
                 version,
                 message,
-            }),
+            })),
         ),
         Err(e) => {
             stats.bad_payloads += 1;

@@ -156,16 +156,17 @@ fn event_unix_s(seen: &Seen, kind: &str) -> Option<f64> {
 fn ardupilot_peer_sees_guided_arm_takeoff_and_a_10_hz_body_frame_stream_then_goes_silent() {
     let cfg = MavlinkConfig {
         connection: "udpin:127.0.0.1:0".into(),
-        link_timeout_s: 1.0,
+        // Longer than the peer's 1 s heartbeat period plus its loop's jitter, short for the test.
+        link_timeout_s: 1.5,
         command_ack_timeout_s: 0.4,
         takeoff_altitude_m: 2.0,
         ..Default::default()
     };
     let (mut app, port) = app(&cfg);
     // The peer ignores the first arm command, so ehc must resend it; it goes silent at 5 s.
-    let peer = Peer::start(port, "ardupilot", 7.0, &["--silent-after", "5.0", "--drop-arm-acks", "1"]);
+    let peer = Peer::start(port, "ardupilot", 7.5, &["--silent-after", "5.0", "--drop-arm-acks", "1"]);
     let python_started = peer.started;
-    run_for(&mut app, 7.5);
+    run_for(&mut app, 8.0);
     let r = peer.report();
     let seen = app.world().resource::<Seen>();
     let status = app.world().resource::<MavlinkStatus>().clone();
@@ -247,7 +248,7 @@ fn ardupilot_peer_sees_guided_arm_takeoff_and_a_10_hz_body_frame_stream_then_goe
     let last_hb = unix0 + r["last_heartbeat_sent_s"].as_f64().unwrap();
     let lost = event_unix_s(seen, "fc_link_lost").unwrap();
     let delay = lost - last_hb;
-    assert!((1.0..1.3).contains(&delay), "link lost {delay:.3} s after the last heartbeat (timeout 1 s)");
+    assert!((1.5..1.8).contains(&delay), "link lost {delay:.3} s after the last heartbeat (timeout 1.5 s)");
     assert!(!status.connected && status.counters.link_losses == 1, "{status:?}");
     assert!(python_started.elapsed().unwrap() < Duration::from_secs(20));
 }
