@@ -445,9 +445,14 @@ fn bench_sim(cfg: &ehc::config::EhcConfig, duration: Option<f64>, repeat: u32) -
     }
     factors.sort_by(f64::total_cmp);
     println!(
-        "scenario {}: median real-time factor {:.0}x (camera off)",
+        "scenario {}: median real-time factor {:.0}x (camera: {})",
         cfg.scenario.name,
-        factors[factors.len() / 2]
+        factors[factors.len() / 2],
+        match (cfg.sim.camera.enabled, cfg.sim.camera.output) {
+            (false, _) => "off",
+            (true, ehc_sim::camera::CameraOutput::Truth) => "truth only, no pixels",
+            (true, ehc_sim::camera::CameraOutput::Pixels) => "rendering pixels",
+        }
     );
     match peak_rss_bytes() {
         Some(b) => println!("peak memory (VmHWM) {:.1} MB", b as f64 / 1e6),
