@@ -140,3 +140,12 @@ fn a_lost_flight_controller_link_lands_in_place() {
     assert!(r.outcome.failsafes.contains(&"fc_link_lost".to_string()));
     assert!(r.outcome.max_altitude_m > 15.0);
 }
+
+#[test]
+fn sortie_heights_outside_the_geofence_are_a_config_error() {
+    let dir = common::temp_dir("herd-heights");
+    let path = dir.join("bad.toml");
+    std::fs::write(&path, "[mission.failsafe]\nmax_altitude_m = 25.0\n").unwrap();
+    let err = ehc::config::load(&ehc::config::default_config_path(), Some(&path)).unwrap_err().to_string();
+    assert!(err.contains("mission.herd.cruise_altitude_m") && err.contains("bad.toml"), "{err}");
+}

@@ -100,6 +100,21 @@ impl Validate for MissionConfig {
         v.range("face_travel_beyond_m", self.face_travel_beyond_m.into(), 0.0, 10_000.0);
         v.section("herd", &self.herd);
         v.section("failsafe", &self.failsafe);
+        // The sortie's own heights must lie inside the geofence's altitude band.
+        for (name, h) in [
+            ("herd.cruise_altitude_m", self.herd.cruise_altitude_m),
+            ("herd.herd_altitude_m", self.herd.herd_altitude_m),
+        ] {
+            if h < self.failsafe.min_altitude_m || h > self.failsafe.max_altitude_m {
+                v.fail(
+                    name,
+                    format!(
+                        "{h} m is outside the geofence's altitude band [{}, {}] m (failsafe.min_altitude_m, failsafe.max_altitude_m)",
+                        self.failsafe.min_altitude_m, self.failsafe.max_altitude_m
+                    ),
+                );
+            }
+        }
         for (i, w) in self.waypoints.iter().enumerate() {
             v.range(&format!("waypoints[{i}].hold_s"), w.hold_s.into(), 0.0, 86_400.0);
             v.range(&format!("waypoints[{i}].position_m[2]"), w.position_m[2].into(), 0.0, 500.0);
