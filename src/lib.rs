@@ -12,8 +12,10 @@
 //! * [`plot`] — `map.png`.
 //! * [`detect`] — `ehc detect` and `ehc bench detector`: the real network on an image or video.
 //! * [`render`] — `ehc render`: the simulated camera's frames and ground truth, MOTChallenge layout.
+//! * [`replay`] — `ehc replay`: the real detector and the tracker on recorded footage, at full speed.
 //! * [`run`] — [`run::Simulation`] (step it yourself, as tests do) and [`run::run_scenario`].
-//! * [`track`] — `ehc track --images`: the flow + association pipeline on an image sequence.
+//! * [`track`] — `ehc track --images`: the flow + association pipeline on an image sequence
+//!   ([`track::TrackingPipeline`], shared with [`replay`]).
 pub mod app;
 pub mod campaign;
 pub mod config;
@@ -21,6 +23,7 @@ pub mod detect;
 pub mod plot;
 pub mod record;
 pub mod render;
+pub mod replay;
 pub mod report;
 pub mod run;
 pub mod track;

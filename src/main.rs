@@ -111,6 +111,27 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
     },
+    /// Replay recorded footage through the drone's perception stack at full speed: the real
+    /// detector and the optical-flow tracker; write the annotated video (tracks.avi) and
+    /// MOTChallenge results (results.txt), and print the FPS reached.
+    Replay {
+        /// A video file (any format OpenCV reads)
+        #[arg(long, value_name = "FILE")]
+        video: PathBuf,
+        /// Output directory (created if missing)
+        #[arg(long, value_name = "DIR", default_value = "out/replay")]
+        out: PathBuf,
+        /// Configuration to read `[detector]`, `[tracker]` and `[association]` from
+        /// [default: configs/default.toml]
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Run the detector on every N-th frame [default: `detector.detect_every_n_frames`]
+        #[arg(long, value_name = "N")]
+        detect_every: Option<u32>,
+        /// Stop after this many frames
+        #[arg(long, value_name = "N")]
+        frames: Option<u64>,
+    },
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -331,6 +352,14 @@ fn run(cli: Cli) -> Result<()> {
                 pass,
                 max_frames,
             )
+        }
+        Command::Replay { video, out, config, detect_every, frames } => {
+            let cfg = load(&config.unwrap_or_else(default_config_path), None)?;
+            let options =
+                ehc::replay::ReplayOptions { video, out_dir: out, detect_every, max_frames: frames };
+            let summary = ehc::replay::replay_video(&cfg.detector, &cfg.association, &cfg.tracker, &options)?;
+            ehc::replay::print_summary(&summary, &options.video);
+            Ok(())
         }
         Command::Bench { what: BenchTarget::Detector { image, tiles, config } } => {
             anyhow::ensure!(tiles > 0, "--tiles must be at least 1");

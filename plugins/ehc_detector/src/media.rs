@@ -2,7 +2,7 @@
 //! annotated image or video. Feature `media` (on by default); the detector itself needs none of it.
 use std::path::{Path, PathBuf};
 
-use ehc_core::messages::Detection;
+use ehc_core::messages::{Detection, PixelBox};
 use opencv::core::{Mat, Point, Rect, Scalar, Size, Vector};
 use opencv::prelude::*;
 use opencv::{imgcodecs, imgproc, videoio};
@@ -135,26 +135,50 @@ impl VideoFrames {
     }
 }
 
-/// Draws each detection's box, class name and score on a BGR copy of `image`.
-fn annotate(image: &RgbImage, detections: &[Detection], labels: &LabelMap) -> opencv::Result<Mat> {
-    let mut bgr = rgb_to_bgr(image)?;
-    for d in detections {
+/// A box to draw and its caption.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Annotation {
+    /// The box, frame pixels.
+    pub bbox: PixelBox,
+    /// Line and caption colour, R, G, B.
+    pub colour: [u8; 3],
+    /// Drawn above the box.
+    pub caption: String,
+}
+
+impl Annotation {
+    /// A detection: coloured by class (elephants orange, people green, others blue), captioned
+    /// with its class name and score.
+    pub fn detection(d: &Detection, labels: &LabelMap) -> Self {
         let colour = match d.class_id {
-            crate::labels::ELEPHANT_CLASS_ID => Scalar::new(0.0, 200.0, 255.0, 0.0),
-            0 => Scalar::new(0.0, 255.0, 0.0, 0.0),
-            _ => Scalar::new(255.0, 128.0, 0.0, 0.0),
+            crate::labels::ELEPHANT_CLASS_ID => [255, 200, 0],
+            0 => [0, 255, 0],
+            _ => [0, 128, 255],
         };
-        let b = &d.bbox;
-        let rect =
-            Rect::new(b.x_min as i32, b.y_min as i32, b.width().max(1.0) as i32, b.height().max(1.0) as i32);
-        imgproc::rectangle(&mut bgr, rect, colour, 2, imgproc::LINE_8, 0)?;
         let name =
             labels.name(d.class_id).map(str::to_owned).unwrap_or_else(|| format!("class {}", d.class_id));
-        let text = format!("{name} {:.2}", d.score);
-        let origin = Point::new(b.x_min as i32, (b.y_min as i32 - 4).max(12));
+        Self { bbox: d.bbox, colour, caption: format!("{name} {:.2}", d.score) }
+    }
+}
+
+/// Draws each annotation's box and caption on a BGR copy of `image`.
+fn draw(image: &RgbImage, annotations: &[Annotation]) -> opencv::Result<Mat> {
+    let mut bgr = rgb_to_bgr(image)?;
+    for a in annotations {
+        let [r, g, b] = a.colour.map(f64::from);
+        let colour = Scalar::new(b, g, r, 0.0);
+        let bb = &a.bbox;
+        let rect = Rect::new(
+            bb.x_min as i32,
+            bb.y_min as i32,
+            bb.width().max(1.0) as i32,
+            bb.height().max(1.0) as i32,
+        );
+        imgproc::rectangle(&mut bgr, rect, colour, 2, imgproc::LINE_8, 0)?;
+        let origin = Point::new(bb.x_min as i32, (bb.y_min as i32 - 4).max(12));
         imgproc::put_text(
             &mut bgr,
-            &text,
+            &a.caption,
             origin,
             imgproc::FONT_HERSHEY_SIMPLEX,
             0.5,
@@ -167,6 +191,10 @@ fn annotate(image: &RgbImage, detections: &[Detection], labels: &LabelMap) -> op
     Ok(bgr)
 }
 
+fn detection_annotations(detections: &[Detection], labels: &LabelMap) -> Vec<Annotation> {
+    detections.iter().map(|d| Annotation::detection(d, labels)).collect()
+}
+
 /// Writes `image` with `detections` drawn on it (format from the extension, e.g. `.png`).
 pub fn write_annotated_image(
     path: &Path,
@@ -174,8 +202,13 @@ pub fn write_annotated_image(
     detections: &[Detection],
     labels: &LabelMap,
 ) -> Result<(), MediaError> {
+    write_image_with(path, image, &detection_annotations(detections, labels))
+}
+
+/// Writes `image` with `annotations` drawn on it (format from the extension, e.g. `.png`).
+pub fn write_image_with(path: &Path, image: &RgbImage, annotations: &[Annotation]) -> Result<(), MediaError> {
     let write_err = |e: opencv::Error| MediaError::Write { path: path.to_owned(), message: e.to_string() };
-    let bgr = annotate(image, detections, labels).map_err(write_err)?;
+    let bgr = draw(image, annotations).map_err(write_err)?;
     let ok = imgcodecs::imwrite(path, &bgr, &Vector::new()).map_err(write_err)?;
     if !ok {
         return Err(MediaError::Write {
@@ -211,17 +244,27 @@ impl AnnotatedVideo {
         Ok(Self { writer, path: path.to_owned() })
     }
 
-    /// Appends one annotated frame.
+    /// Appends one frame with `detections` drawn.
     pub fn write(
         &mut self,
         image: &RgbImage,
         detections: &[Detection],
         labels: &LabelMap,
     ) -> Result<(), MediaError> {
+        self.write_with(image, &detection_annotations(detections, labels))
+    }
+
+    /// Appends one frame with `annotations` drawn.
+    pub fn write_with(&mut self, image: &RgbImage, annotations: &[Annotation]) -> Result<(), MediaError> {
         let write_err =
             |e: opencv::Error| MediaError::Write { path: self.path.clone(), message: e.to_string() };
-        let bgr = annotate(image, detections, labels).map_err(write_err)?;
+        let bgr = draw(image, annotations).map_err(write_err)?;
         self.writer.write(&bgr).map_err(write_err)
+    }
+
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
     }
 }
 
