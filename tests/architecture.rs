@@ -34,7 +34,7 @@ fn autonomy_crates_do_not_depend_on_the_simulator() {
     for krate in AUTONOMY_CRATES {
         let deps = dependencies(krate);
         assert_eq!(deps.first().map(String::as_str), Some(krate), "cargo tree listed {deps:?}");
-        for banned in ["ehc_sim", "bevy_rapier3d", "rapier3d"] {
+        for banned in ["ehc_sim", "bevy_rapier3d", "rapier3d", "ehc_camera", "ehc_mavlink"] {
             assert!(!deps.iter().any(|d| d == banned), "{krate} depends on {banned}");
         }
         if krate != "ehc_core" {
@@ -44,7 +44,7 @@ fn autonomy_crates_do_not_depend_on_the_simulator() {
 }
 
 /// Hardware backends: they talk to devices, never to the simulator or the autonomy's logic.
-const HARDWARE_BACKENDS: [&str; 1] = ["ehc_mavlink"];
+const HARDWARE_BACKENDS: [&str; 2] = ["ehc_mavlink", "ehc_camera"];
 
 #[test]
 fn hardware_backends_depend_on_neither_the_simulator_nor_the_mission() {
@@ -52,6 +52,10 @@ fn hardware_backends_depend_on_neither_the_simulator_nor_the_mission() {
         let deps = dependencies(krate);
         assert_eq!(deps.first().map(String::as_str), Some(krate), "cargo tree listed {deps:?}");
         for banned in ["ehc_sim", "bevy_rapier3d", "rapier3d", "ehc_mission", "ehc_pid", "opencv"] {
+            // The camera backend is OpenCV's VideoCapture; no other backend needs OpenCV.
+            if krate == "ehc_camera" && banned == "opencv" {
+                continue;
+            }
             assert!(!deps.iter().any(|d| d == banned), "{krate} depends on {banned}");
         }
         assert!(deps.iter().any(|d| d == "ehc_core"), "{krate} should build on ehc_core");
