@@ -258,10 +258,12 @@ impl Lighting {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn config(pitch: f32) -> CameraConfig {
+    /// A small camera for unit tests (640x360, 256-texel ground tile, at the body centre);
+    /// other modules' tests override what they need.
+    pub(crate) fn config(pitch: f32) -> CameraConfig {
         CameraConfig {
             enabled: true,
             width_px: 640,

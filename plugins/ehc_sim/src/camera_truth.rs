@@ -127,25 +127,7 @@ mod tests {
     use crate::render::{Scene, SceneRenderer};
 
     fn camera() -> CameraConfig {
-        CameraConfig {
-            enabled: true,
-            width_px: 640,
-            height_px: 360,
-            hfov_deg: 75.0,
-            frame_rate_hz: 30.0,
-            gimbal_pitch_deg: -50.0,
-            gimbal_yaw_deg: 0.0,
-            stabilised: false,
-            mount_offset_m: [0.0, 0.0, 0.0],
-            ground_texel_m: 0.05,
-            ground_tile_px: 256,
-            full_well_e: 6000.0,
-            read_noise_e: 3.0,
-            max_exposure_ratio: 100.0,
-            max_gain: 32.0,
-            elephant_stride_m: 2.0,
-            output: CameraOutput::Truth,
-        }
+        CameraConfig { output: CameraOutput::Truth, ..crate::camera::tests::config(-50.0) }
     }
 
     fn iou(a: &GtBox, b: &GtBox) -> f32 {

@@ -948,23 +948,10 @@ mod tests {
 
     fn config(width: u32, height: u32, pitch_deg: f32) -> CameraConfig {
         CameraConfig {
-            enabled: true,
             width_px: width,
             height_px: height,
-            hfov_deg: 75.0,
-            frame_rate_hz: 30.0,
-            gimbal_pitch_deg: pitch_deg,
-            gimbal_yaw_deg: 0.0,
-            stabilised: false,
             mount_offset_m: [0.05, 0.0, -0.08],
-            ground_texel_m: 0.05,
-            ground_tile_px: 256,
-            full_well_e: 6000.0,
-            read_noise_e: 3.0,
-            max_exposure_ratio: 100.0,
-            max_gain: 32.0,
-            elephant_stride_m: 2.0,
-            output: crate::camera::CameraOutput::Pixels,
+            ..crate::camera::tests::config(pitch_deg)
         }
     }
 

@@ -183,25 +183,7 @@ mod tests {
     use rand::SeedableRng;
 
     fn sensor() -> Sensor {
-        let c = CameraConfig {
-            enabled: true,
-            width_px: 64,
-            height_px: 64,
-            hfov_deg: 75.0,
-            frame_rate_hz: 30.0,
-            gimbal_pitch_deg: -60.0,
-            gimbal_yaw_deg: 0.0,
-            stabilised: false,
-            mount_offset_m: [0.0; 3],
-            ground_texel_m: 0.05,
-            ground_tile_px: 256,
-            full_well_e: 6000.0,
-            read_noise_e: 3.0,
-            max_exposure_ratio: 100.0,
-            max_gain: 32.0,
-            elephant_stride_m: 2.0,
-            output: crate::camera::CameraOutput::Pixels,
-        };
+        let c = CameraConfig { width_px: 64, height_px: 64, ..crate::camera::tests::config(-60.0) };
         Sensor::new(&c, ChaCha8Rng::seed_from_u64(1), ChaCha8Rng::seed_from_u64(2))
     }
 
