@@ -1,15 +1,9 @@
 //! The `ehc` command line: a normal run, and clear errors (never a panic) for bad input.
 mod common;
 
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn ehc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ehc"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("run ehc")
-}
+use common::ehc;
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

@@ -2,21 +2,8 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-const VTEST: &str = "/usr/share/doc/opencv-doc/examples/data/vtest.avi";
-
-fn ehc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ehc"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("run ehc")
-}
-
-fn text(o: &Output) -> (String, String) {
-    (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
-}
+use common::{VTEST, ehc, text};
 
 #[test]
 fn detect_on_an_image_writes_the_annotated_image_and_mot_detections() {

@@ -4,21 +4,8 @@
 mod common;
 
 use std::collections::BTreeMap;
-use std::process::{Command, Output};
 
-const VTEST: &str = "/usr/share/doc/opencv-doc/examples/data/vtest.avi";
-
-fn ehc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ehc"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("run ehc")
-}
-
-fn text(o: &Output) -> (String, String) {
-    (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
-}
+use common::{VTEST, ehc, text};
 
 #[test]
 fn replay_tracks_people_in_vtest_and_writes_video_results_and_fps() {

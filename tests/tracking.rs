@@ -4,8 +4,8 @@
 //! --images` on the same scene written as a MOTChallenge-layout PNG sequence.
 mod common;
 
+use common::ehc;
 use std::fmt::Write as _;
-use std::process::Command;
 
 use bevy::prelude::*;
 use common::scene::{H, Scene, W, iou};
@@ -78,14 +78,6 @@ fn flow_carries_the_track_between_detections_every_third_frame() {
     assert_eq!((flow.frames, flow.box_measurements, flow.homographies), (24, 23, 23), "{flow:?}");
     let state = app.world().resource::<AssociationState>();
     assert_eq!((state.frames, state.flow_only_frames), (24, 16));
-}
-
-fn ehc(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_ehc"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
 }
 
 /// `frames` PNG frames of the scene, detections of the true box on every frame, a seqinfo.ini

@@ -9,6 +9,23 @@ use bevy::prelude::*;
 use ehc::config::{EhcConfig, default_config_path, load};
 use ehc_core::prelude::*;
 
+/// Debian opencv-doc's sample video (people walking), installed by `scripts/setup.sh`.
+pub const VTEST: &str = "/usr/share/doc/opencv-doc/examples/data/vtest.avi";
+
+/// Run the `ehc` binary in the project root.
+pub fn ehc(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_ehc"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run ehc")
+}
+
+/// A finished command's stdout and stderr as text.
+pub fn text(o: &std::process::Output) -> (String, String) {
+    (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
 /// A fresh temporary directory for one test.
 pub fn temp_dir(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("ehc-test-{tag}-{}", std::process::id()));
