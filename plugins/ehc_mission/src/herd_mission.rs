@@ -282,9 +282,8 @@ fn track_points(
         .iter()
         .filter(|t| t.confirmed && t.class_id == ELEPHANT_CLASS && ehc_pid::servo::is_current(t))
         .filter_map(|t| {
-            let centre = Vec2::new(t.bbox.x_min + t.bbox.x_max, t.bbox.y_min + t.bbox.y_max) * 0.5;
             camera
-                .intersect_height(centre, state.position_m, state.attitude, height)
+                .intersect_height(t.bbox.center(), state.position_m, state.attitude, height)
                 .map(|p| (t.id, p.truncate()))
         })
         .collect()

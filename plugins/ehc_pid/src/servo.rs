@@ -185,9 +185,8 @@ impl VisualServo {
             return None;
         }
         let n = boxes.len() as f32;
-        let centre =
-            boxes.iter().map(|b| Vec2::new(b.x_min + b.x_max, b.y_min + b.y_max) * 0.5).sum::<Vec2>() / n;
-        let area = boxes.iter().map(|b| (b.x_max - b.x_min) * (b.y_max - b.y_min)).sum::<f32>() / n;
+        let centre = boxes.iter().map(PixelBox::center).sum::<Vec2>() / n;
+        let area = boxes.iter().map(PixelBox::area).sum::<f32>() / n;
         let c = &self.config;
         let target = camera.intersect_height(centre, state.position_m, state.attitude, c.target_height_m)?;
         let eye = camera.centre_world(state.position_m, state.attitude);

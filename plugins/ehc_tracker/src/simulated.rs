@@ -70,14 +70,6 @@ pub fn ground_homography(a: &TruthCamera, b: &TruthCamera, width: u32, height: u
     Some(std::array::from_fn(|i| f64::from(h.col(i % 3)[i / 3] / scale)))
 }
 
-fn iou(a: &PixelBox, b: &PixelBox) -> f32 {
-    let w = (a.x_max.min(b.x_max) - a.x_min.max(b.x_min)).max(0.0);
-    let h = (a.y_max.min(b.y_max) - a.y_min.max(b.y_min)).max(0.0);
-    let inter = w * h;
-    let area = |x: &PixelBox| (x.x_max - x.x_min).max(0.0) * (x.y_max - x.y_min).max(0.0);
-    inter / (area(a) + area(b) - inter).max(1e-6)
-}
-
 /// The warped box of `b` under `h` (the bounding box of its moved corners).
 fn warp_box(h: &[f64; 9], b: &PixelBox) -> Option<PixelBox> {
     let corners = [(b.x_min, b.y_min), (b.x_max, b.y_min), (b.x_min, b.y_max), (b.x_max, b.y_max)];
@@ -158,7 +150,7 @@ fn simulate_flow(
                 .objects
                 .iter()
                 .filter(|o| o.visible_fraction >= state.config.min_visible_fraction)
-                .map(|o| (o, iou(&predicted, &o.bbox)))
+                .map(|o| (o, predicted.iou(&o.bbox)))
                 .filter(|(_, v)| *v >= state.config.min_iou)
                 .max_by(|a, b| a.1.total_cmp(&b.1));
             let Some((object, _)) = best else {
@@ -166,10 +158,8 @@ fn simulate_flow(
                 continue;
             };
             let b = object.bbox;
-            let (sx, sy) = (
-                (b.x_max - b.x_min) * state.config.box_std_per_extent,
-                (b.y_max - b.y_min) * state.config.box_std_per_extent,
-            );
+            let (sx, sy) =
+                (b.width() * state.config.box_std_per_extent, b.height() * state.config.box_std_per_extent);
             let mut noisy = || unit.sample(&mut state.rng);
             let moved = PixelBox {
                 x_min: b.x_min + sx * noisy(),
@@ -178,15 +168,12 @@ fn simulate_flow(
                 y_max: b.y_max + sy * noisy(),
             };
             // The similarity that maps the previous box onto the moved one (scale by width).
-            let scale = f64::from((moved.x_max - moved.x_min) / (bbox.x_max - bbox.x_min).max(1e-3));
-            let (cx0, cy0) =
-                (f64::from(bbox.x_min + bbox.x_max) * 0.5, f64::from(bbox.y_min + bbox.y_max) * 0.5);
-            let (cx1, cy1) =
-                (f64::from(moved.x_min + moved.x_max) * 0.5, f64::from(moved.y_min + moved.y_max) * 0.5);
+            let scale = f64::from(moved.width() / bbox.width().max(1e-3));
+            let (c0, c1) = (bbox.center().as_dvec2(), moved.center().as_dvec2());
             measurements.push(BoxMeasurement {
                 track_id,
                 bbox: moved,
-                affine: [scale, 0.0, cx1 - scale * cx0, 0.0, scale, cy1 - scale * cy0],
+                affine: [scale, 0.0, c1.x - scale * c0.x, 0.0, scale, c1.y - scale * c0.y],
                 scale,
                 rotation_rad: 0.0,
                 quality,
