@@ -237,7 +237,8 @@ impl Transitions<'_, '_> {
 }
 
 fn update_tags(sortie: &mut Sortie, reports: &mut MessageReader<TagReport>, filter_s: f32) {
-    for r in reports.read() {
+    // Reports without a position fix say nothing about where the tag is (as at the ground base).
+    for r in reports.read().filter(|r| r.fix.quality != FixQuality::NoFix) {
         let p = r.fix.enu_m;
         match sortie.tags.iter_mut().find(|t| t.tag_id == r.tag_id) {
             Some(t) => {
