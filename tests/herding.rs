@@ -142,6 +142,43 @@ fn a_lost_flight_controller_link_lands_in_place() {
 }
 
 #[test]
+fn a_pilot_taking_the_mode_away_stops_the_mission_commanding() {
+    // The autopilot leaves the companion mode mid-sortie (a pilot's switch): the mission yields
+    // at once and commands nothing more; the autopilot holds, then lands where it is.
+    let cfg = default_with("fc-mode", "[sim.faults]\nfc_mode_lost_at_s = 150.0\n");
+    let r = run(&cfg);
+    assert_safe(&r);
+    let lost = position_of_event(&r, "fc_mode_lost");
+    let e = &r.mission_events[lost];
+    assert!((150.0..150.2).contains(&e.time_s), "{e:?}");
+    // The backend's own event, then the mission's transition with its reason, in the same step.
+    let yielded = &r.mission_events[lost + 1];
+    assert!(yielded.reason.contains("→ Yielded") && yielded.reason.contains("pilot"), "{yielded:?}");
+    assert!(yielded.time_s - e.time_s < 0.1, "{yielded:?}");
+    assert_eq!(r.outcome.final_state, "Yielded");
+    assert!(r.outcome.failsafes.contains(&"fc_mode_lost".to_string()), "{:?}", r.outcome.failsafes);
+    assert!(r.outcome.max_altitude_m > 15.0);
+}
+
+#[test]
+fn an_autopilot_that_will_not_arm_aborts_the_sortie_on_the_pad() {
+    let cfg = default_with("fc-arm", "[sim.faults]\nfc_arming_refused = true\n");
+    let r = run(&cfg);
+    assert_safe(&r);
+    let k = kinds(&r);
+    let refusals = k.iter().filter(|k| **k == "fc_arming_failed").count();
+    assert_eq!(refusals, 3, "{k:?}");
+    let i = position_of_event(&r, "takeoff_aborted");
+    let e = &r.mission_events[i];
+    assert!(e.reason.starts_with("Takeoff → Idle") && e.reason.contains("preflight"), "{e:?}");
+    assert!(k[..i].contains(&"dispatch"), "{k:?}");
+    assert_eq!(r.outcome.final_state, "Idle");
+    assert!(r.outcome.failsafes.contains(&"takeoff_aborted".to_string()));
+    assert!(r.outcome.max_altitude_m < 0.5, "{:?}", r.outcome);
+    assert!(!r.outcome.expelled);
+}
+
+#[test]
 fn sortie_heights_outside_the_geofence_are_a_config_error() {
     let dir = common::temp_dir("herd-heights");
     let path = dir.join("bad.toml");

@@ -311,12 +311,20 @@ fn receive_from_link(
     mut warned: Local<bool>,
     mut states: MessageWriter<VehicleState>,
     mut events: MessageWriter<MissionEvent>,
+    mut fc_events: MessageWriter<FlightControllerEvent>,
 ) {
     let mut latest = None;
     for msg in link.from.try_iter() {
         match msg {
             FromLink::Telemetry(t) => latest = Some(t),
             FromLink::Event(e) => {
+                if let Some(kind) = FlightControllerEventKind::from_name(e.kind) {
+                    fc_events.write(FlightControllerEvent {
+                        stamp_s: step.elapsed_s(),
+                        kind,
+                        reason: e.reason.clone(),
+                    });
+                }
                 events.write(MissionEvent {
                     stamp_s: step.elapsed_s(),
                     kind: e.kind.into(),

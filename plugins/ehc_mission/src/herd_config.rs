@@ -174,6 +174,9 @@ pub struct FailsafeConfig {
     pub hold_before_return_s: f32,
     /// No vehicle state for this long: the flight controller's link is lost, seconds.
     pub fc_link_timeout_s: f32,
+    /// Failed arming attempts (the flight controller's own reports) before a sortie is
+    /// aborted on the pad.
+    pub arming_attempts: u32,
 }
 
 impl Default for FailsafeConfig {
@@ -189,6 +192,7 @@ impl Default for FailsafeConfig {
             no_fly_zones: Vec::new(),
             hold_before_return_s: 3.0,
             fc_link_timeout_s: 3.0,
+            arming_attempts: 3,
         }
     }
 }
@@ -207,6 +211,7 @@ impl Validate for FailsafeConfig {
         v.range("max_altitude_m", self.max_altitude_m.into(), 1.0, 1000.0);
         v.range("hold_before_return_s", self.hold_before_return_s.into(), 0.0, 600.0);
         v.range("fc_link_timeout_s", self.fc_link_timeout_s.into(), 0.1, 600.0);
+        v.range("arming_attempts", self.arming_attempts.into(), 1.0, 100.0);
         if self.min_altitude_m >= self.max_altitude_m {
             v.fail("min_altitude_m", "must be below max_altitude_m");
         }

@@ -6,6 +6,8 @@
 //!   │                                                   └────────── target lost ─────────────┤
 //! Land ←─over home── Return ←──────────── expelled / low battery / geofence ─────────────────┘
 //! LinkLost: the flight controller stopped answering; its own failsafe flies (hold, land).
+//! Yielded: the flight controller left the mode the autonomy flies in (a pilot took over, or its
+//!          own failsafe): nothing is commanded any more.
 //! ```
 //!
 //! Every transition is a `MissionEvent` whose `kind` says why (`dispatch`, `expelled`,
@@ -31,6 +33,14 @@
 //!   geofence → hold, then Return; no vehicle state for `fc_link_timeout_s` → LinkLost; and in
 //!   any airborne state a battery under `battery_critical` → Land where the drone is (PX4's
 //!   BAT_CRIT_THR action).
+//! * **The flight controller's own news** (`FlightControllerEvent`, from the backend):
+//!   `LinkLost` → LinkLost at once (without waiting for `fc_link_timeout_s` of silence) until
+//!   `LinkRestored` and fresh vehicle state → Return; `ModeLost` in any state but Idle → Yielded
+//!   (PX4 and ArduPilot practice: a companion never fights the pilot's mode switch, so the
+//!   setpoint stream stops and the sound and camera go off); `ArmingFailed`, `CommandRejected`,
+//!   `CommandTimeout` or `ModeRefused` while still on the ground in Takeoff count as failed
+//!   arming attempts, and after `arming_attempts` of them the sortie is aborted → Idle
+//!   (`takeoff_aborted`, the autopilot's reasons in the event).
 use bevy::prelude::*;
 use ehc_core::prelude::*;
 use ehc_pid::{ServoCommand, ServoGoal, ServoSystems, ServoTarget};
@@ -64,6 +74,8 @@ pub enum MissionState {
     Land,
     /// The flight controller does not answer; its own failsafe flies.
     LinkLost,
+    /// The flight controller left the autonomy's mode (pilot or failsafe); it flies.
+    Yielded,
 }
 
 impl MissionState {
@@ -78,6 +90,7 @@ impl MissionState {
             MissionState::Return => "Return",
             MissionState::Land => "Land",
             MissionState::LinkLost => "LinkLost",
+            MissionState::Yielded => "Yielded",
         }
     }
 
@@ -145,6 +158,12 @@ pub struct Sortie {
     pub expelled_at_s: Option<f64>,
     /// Sorties flown to the end (landed back home).
     pub completed: u32,
+    /// Sorties given up before take-off (the autopilot would not arm).
+    pub aborted: u32,
+    /// Failed arming attempts in this take-off, with the autopilot's reasons.
+    pub arming_failures: Vec<String>,
+    /// The backend said the flight controller's link is down (`FlightControllerEvent`).
+    pub fc_link_down: bool,
     /// Whether "tag stale" was reported in this herding phase.
     pub tag_stale_reported: bool,
     /// The drone's current, filtered, amperes.
@@ -162,10 +181,11 @@ pub struct Sortie {
 }
 
 impl Sortie {
-    /// Whether the mission has nothing more to do: a sortie flown back to Idle, or the link to
-    /// the flight controller lost (its failsafe then owns the vehicle).
+    /// Whether the mission has nothing more to do: a sortie flown back to Idle (or aborted on
+    /// the pad), or the flight controller flying by itself (link lost, or its mode taken away).
     pub fn over(&self, state: MissionState) -> bool {
-        (state == MissionState::Idle && self.completed > 0) || state == MissionState::LinkLost
+        (state == MissionState::Idle && self.completed + self.aborted > 0)
+            || matches!(state, MissionState::LinkLost | MissionState::Yielded)
     }
 
     /// The target tag's estimate.
@@ -304,6 +324,7 @@ fn advance(
     mut dispatch: MessageReader<DispatchRequest>,
     mut tracks: MessageReader<Tracks>,
     mut servo: MessageReader<ServoCommand>,
+    mut fc_events: MessageReader<FlightControllerEvent>,
     mut servo_target: ResMut<ServoTarget>,
     step: Res<ControlStep>,
     mut events: MessageWriter<MissionEvent>,
@@ -323,27 +344,88 @@ fn advance(
     let latest_tracks = tracks.read().last().cloned();
     let latest_servo = servo.read().last().cloned();
     let requests: Vec<DispatchRequest> = dispatch.read().cloned().collect();
+    let fc: Vec<FlightControllerEvent> = fc_events.read().cloned().collect();
+    for e in &fc {
+        match e.kind {
+            FlightControllerEventKind::LinkLost => sortie.fc_link_down = true,
+            FlightControllerEventKind::LinkRestored | FlightControllerEventKind::Connected => {
+                sortie.fc_link_down = false
+            }
+            _ => {}
+        }
+    }
     let Some(vs) = sortie.vehicle else { return };
     let s = *state.get();
     let mut t = Transitions { next: &mut next, events: &mut events, now, from: s, done: false };
     let home = Vec2::from_array(world.home_m);
 
-    // The link to the flight controller.
+    // The link to the flight controller: the backend says it is down, or nothing has come for
+    // too long.
     let silent_s = now - vs.stamp_s;
-    if s != MissionState::Idle && s != MissionState::LinkLost && silent_s > f64::from(f.fc_link_timeout_s) {
-        sortie.failsafes.push("fc_link_lost".into());
-        t.go(
-            sortie,
-            MissionState::LinkLost,
-            "fc_link_lost",
-            format!("no vehicle state for {silent_s:.1} s: the flight controller's failsafe flies"),
-        );
+    let flying_by_itself = matches!(s, MissionState::LinkLost | MissionState::Yielded);
+    if s != MissionState::Idle && !flying_by_itself {
+        let why = if sortie.fc_link_down {
+            let said = fc.iter().rev().find(|e| e.kind == FlightControllerEventKind::LinkLost);
+            Some(said.map_or_else(|| "the backend reports the link down".to_string(), |e| e.reason.clone()))
+        } else if silent_s > f64::from(f.fc_link_timeout_s) {
+            Some(format!("no vehicle state for {silent_s:.1} s"))
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            sortie.failsafes.push("fc_link_lost".into());
+            t.go(
+                sortie,
+                MissionState::LinkLost,
+                "fc_link_lost",
+                format!("{why}: the flight controller's failsafe flies"),
+            );
+        }
     }
-    if s == MissionState::LinkLost && silent_s < 0.5 {
+    if s == MissionState::LinkLost && silent_s < 0.5 && !sortie.fc_link_down {
         t.go(sortie, MissionState::Return, "fc_link_restored", "vehicle state is back".into());
     }
+    // The autopilot left our mode: a pilot (or its own failsafe) has the vehicle.
+    if let Some(e) = fc.iter().find(|e| e.kind == FlightControllerEventKind::ModeLost)
+        && s != MissionState::Idle
+        && s != MissionState::Yielded
+    {
+        sortie.failsafes.push("fc_mode_lost".into());
+        t.go(
+            sortie,
+            MissionState::Yielded,
+            "fc_mode_lost",
+            format!("{}: the flight controller flies; the mission stops commanding", e.reason),
+        );
+    }
+    // Arming refused on the pad: a few tries (the backend retries the sequence), then give up.
+    if s == MissionState::Takeoff && vs.landed && !vs.armed {
+        for e in fc.iter().filter(|e| {
+            matches!(
+                e.kind,
+                FlightControllerEventKind::ArmingFailed
+                    | FlightControllerEventKind::CommandRejected
+                    | FlightControllerEventKind::CommandTimeout
+                    | FlightControllerEventKind::ModeRefused
+            )
+        }) {
+            sortie.arming_failures.push(format!("{}: {}", e.kind.name(), e.reason));
+        }
+        if sortie.arming_failures.len() >= f.arming_attempts as usize {
+            sortie.failsafes.push("takeoff_aborted".into());
+            sortie.aborted += 1;
+            let reasons = sortie.arming_failures.join("; ");
+            t.go(
+                sortie,
+                MissionState::Idle,
+                "takeoff_aborted",
+                format!("the flight controller would not arm ({reasons}): sortie aborted on the pad"),
+            );
+        }
+    }
     // A critically low battery lands where the drone is, whatever it was doing.
-    let airborne_state = !matches!(s, MissionState::Idle | MissionState::LinkLost | MissionState::Land);
+    let airborne_state =
+        !matches!(s, MissionState::Idle | MissionState::LinkLost | MissionState::Yielded | MissionState::Land);
     if airborne_state && vs.battery.remaining < f.battery_critical {
         sortie.failsafes.push("land_critical_battery".into());
         sortie.land_at = Some(vs.position_m.truncate());
@@ -410,6 +492,7 @@ fn advance(
                     sortie.herd = None;
                     sortie.herd_rear = None;
                     sortie.expelled_at_s = None;
+                    sortie.arming_failures.clear();
                     t.go(
                         sortie,
                         MissionState::Takeoff,
@@ -594,7 +677,7 @@ fn advance(
                     t.go(sortie, MissionState::Idle, "landed", "disarmed on the pad".into());
                 }
             }
-            MissionState::LinkLost => {}
+            MissionState::LinkLost | MissionState::Yielded => {}
         }
     }
     if servo_target.0 != goal {
@@ -640,7 +723,7 @@ fn command(
         target.is_some_and(|p| bearing_error(area, p, vs.position_m.truncate()).abs() < h.sound_within_rad());
     sound_out.write(SoundCommand { on: s == MissionState::Herd && on_side });
     let cmd = match s {
-        MissionState::Idle | MissionState::LinkLost => return,
+        MissionState::Idle | MissionState::LinkLost | MissionState::Yielded => return,
         MissionState::Takeoff => fly_to(c, &vs, home.extend(h.cruise_altitude_m), false, Facing::Keep),
         MissionState::Transit => match target {
             Some(p) => fly_to(

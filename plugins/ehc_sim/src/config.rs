@@ -50,6 +50,15 @@ pub struct FaultsConfig {
     /// (`[sim.drone] link_loss_land_after_s`).
     #[serde(default)]
     pub fc_link_lost_at_s: Option<f64>,
+    /// The autopilot leaves the companion-controlled mode (a pilot flips the mode switch): it
+    /// reports `ModeLost` once, ignores the autonomy's setpoints from then on, holds, and lands
+    /// where it is after `[sim.drone] link_loss_land_after_s` (the pilot bringing it down).
+    #[serde(default)]
+    pub fc_mode_lost_at_s: Option<f64>,
+    /// The autopilot refuses to arm (a preflight check fails): each climb asked on the pad is
+    /// answered with `ArmingFailed`, every `ARMING_RETRY_S` while it is still asked.
+    #[serde(default)]
+    pub fc_arming_refused: bool,
 }
 
 impl FaultsConfig {
@@ -65,6 +74,7 @@ impl Validate for FaultsConfig {
             ("radio_lost_at_s", self.radio_lost_at_s),
             ("camera_lost_at_s", self.camera_lost_at_s),
             ("fc_link_lost_at_s", self.fc_link_lost_at_s),
+            ("fc_mode_lost_at_s", self.fc_mode_lost_at_s),
         ] {
             if let Some(t) = at {
                 v.range(name, t, 0.0, 1.0e7);

@@ -1,7 +1,10 @@
 //! The simulated hexacopter: a rapier rigid body flown by [`InnerLoop`], with battery and wind.
 //!
 //! `Act`: drains `VelocityCommand` and `SoundCommand`, runs the inner loop, sets thrust, drag and
-//! attitude rate on the body. `Sense`: publishes `VehicleState` as a flight controller would.
+//! attitude rate on the body; writes the autopilot's `FlightControllerEvent`s (with the same
+//! `MissionEvent` for the log, as the MAVLink backend does) when an injected fault makes it
+//! refuse to arm or leave the companion mode. `Sense`: publishes `VehicleState` as a flight
+//! controller would.
 use bevy::prelude::*;
 use bevy_rapier3d::prelude::*;
 use ehc_core::prelude::*;
@@ -37,7 +40,15 @@ pub struct SimDrone {
     pub distance_flown_m: f32,
     /// The autopilot's own failsafe, once it has taken over (e.g. `link_loss_land`).
     pub failsafe: Option<&'static str>,
+    /// When the autopilot last refused to arm (`[sim.faults] fc_arming_refused`), seconds.
+    pub arming_refused_at_s: Option<f64>,
+    /// The autopilot has left the companion mode (`[sim.faults] fc_mode_lost_at_s`).
+    pub mode_lost: bool,
 }
+
+/// A refused arming is reported again after this long while a climb is still asked, seconds
+/// (the MAVLink backend's `arm_retry_after_s` default).
+pub const ARMING_RETRY_S: f64 = 5.0;
 
 /// Descent speed of the autopilot's land-in-place failsafe, m/s (PX4 MPC_LAND_SPEED default 0.7;
 /// a hexacopter of this size lands at 1).
@@ -74,6 +85,8 @@ pub fn spawn_drone(mut commands: Commands, sim: Res<SimConfigRes>, world: Res<Wo
             bee_sound_on: false,
             distance_flown_m: 0.0,
             failsafe: None,
+            arming_refused_at_s: None,
+            mode_lost: false,
         },
         RigidBody::Dynamic,
         Collider::cuboid(hx, hy, hz),
@@ -101,8 +114,15 @@ pub fn fly_drone(
     mut wind: ResMut<SimWind>,
     sim: Res<SimConfigRes>,
     step: Res<ControlStep>,
+    mut fc_events: MessageWriter<FlightControllerEvent>,
+    mut mission_events: MessageWriter<MissionEvent>,
 ) {
     let dt = step.dt_s as f32;
+    let now = step.elapsed_s();
+    let mut report = |kind: FlightControllerEventKind, reason: String| {
+        mission_events.write(MissionEvent { stamp_s: now, kind: kind.name().into(), reason: reason.clone() });
+        fc_events.write(FlightControllerEvent { stamp_s: now, kind, reason });
+    };
     wind.0.step(dt);
     let latest = commands_in.read().last().copied();
     let sound = sound_in.read().last().copied();
@@ -111,8 +131,19 @@ pub fn fly_drone(
     };
     let drone = &mut *drone;
     // A broken companion link: nothing the autonomy says arrives.
-    let link_lost = crate::config::FaultsConfig::active(sim.0.faults.fc_link_lost_at_s, step.elapsed_s());
-    let (latest, sound) = if link_lost { (None, None) } else { (latest, sound) };
+    let faults = &sim.0.faults;
+    let link_lost = crate::config::FaultsConfig::active(faults.fc_link_lost_at_s, now);
+    // A pilot's mode switch: the autopilot stops listening to the companion.
+    if crate::config::FaultsConfig::active(faults.fc_mode_lost_at_s, now) && !drone.mode_lost {
+        drone.mode_lost = true;
+        drone.failsafe.get_or_insert("mode_lost_land");
+        report(
+            FlightControllerEventKind::ModeLost,
+            "simulated autopilot: switched out of the companion mode (pilot)".into(),
+        );
+    }
+    let ignored = link_lost || drone.mode_lost;
+    let (latest, sound) = if ignored { (None, None) } else { (latest, sound) };
     if let Some(s) = sound {
         drone.bee_sound_on = s.on;
     }
@@ -128,8 +159,7 @@ pub fn fly_drone(
         drone.command = VelocityCommand::HOLD;
     }
     // Still nothing after the link-loss delay: the autopilot lands where it is.
-    if link_lost && drone.command_age_s > sim.0.drone.link_loss_land_after_s && (drone.armed || !drone.landed)
-    {
+    if ignored && drone.command_age_s > sim.0.drone.link_loss_land_after_s && (drone.armed || !drone.landed) {
         drone.failsafe.get_or_insert("link_loss_land");
         drone.command = VelocityCommand { up_m_s: -FAILSAFE_LAND_SPEED_M_S, ..VelocityCommand::HOLD };
     }
@@ -145,7 +175,15 @@ pub fn fly_drone(
     } else {
         drone.landed_idle_s = 0.0;
     }
-    if wants_climb && drone.landed && !drone.battery.is_empty() {
+    if wants_climb && drone.landed && !drone.armed && faults.fc_arming_refused {
+        if drone.arming_refused_at_s.is_none_or(|at| now - at >= ARMING_RETRY_S) {
+            drone.arming_refused_at_s = Some(now);
+            report(
+                FlightControllerEventKind::ArmingFailed,
+                "simulated autopilot: arming denied by a preflight check".into(),
+            );
+        }
+    } else if wants_climb && drone.landed && !drone.battery.is_empty() {
         drone.armed = true;
     }
 

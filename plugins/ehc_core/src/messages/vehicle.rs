@@ -80,3 +80,73 @@ pub struct CameraCommand {
     /// On or off.
     pub on: bool,
 }
+
+/// What a flight-controller backend reports about the autopilot itself (not its telemetry).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FlightControllerEventKind {
+    /// The autopilot is heard (first time).
+    Connected,
+    /// Its heartbeat stopped: the link is lost.
+    LinkLost,
+    /// Its heartbeat is back.
+    LinkRestored,
+    /// It reports armed.
+    Armed,
+    /// The arming sequence failed (a step refused or unanswered, or still disarmed after it).
+    ArmingFailed,
+    /// A command was refused.
+    CommandRejected,
+    /// A command went unanswered after every retry.
+    CommandTimeout,
+    /// A mode change to the companion-controlled mode was refused.
+    ModeRefused,
+    /// Armed in the companion-controlled mode, it switched to another (a pilot took over, or
+    /// its own failsafe): the autonomy no longer flies it.
+    ModeLost,
+}
+
+impl FlightControllerEventKind {
+    /// The `MissionEvent` kind that logs it (`fc_link_lost`, …).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Connected => "fc_connected",
+            Self::LinkLost => "fc_link_lost",
+            Self::LinkRestored => "fc_link_restored",
+            Self::Armed => "fc_armed",
+            Self::ArmingFailed => "fc_arming_failed",
+            Self::CommandRejected => "fc_command_rejected",
+            Self::CommandTimeout => "fc_command_timeout",
+            Self::ModeRefused => "fc_mode_refused",
+            Self::ModeLost => "fc_mode_lost",
+        }
+    }
+
+    /// The kind logged as `name`, if any.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [
+            Self::Connected,
+            Self::LinkLost,
+            Self::LinkRestored,
+            Self::Armed,
+            Self::ArmingFailed,
+            Self::CommandRejected,
+            Self::CommandTimeout,
+            Self::ModeRefused,
+            Self::ModeLost,
+        ]
+        .into_iter()
+        .find(|k| k.name() == name)
+    }
+}
+
+/// The flight controller's own news, typed, for the mission to react to (`Sense`; also logged
+/// as a `MissionEvent` with the same reason by the backend).
+#[derive(Message, Debug, Clone, PartialEq)]
+pub struct FlightControllerEvent {
+    /// When.
+    pub stamp_s: StampS,
+    /// What.
+    pub kind: FlightControllerEventKind,
+    /// In words (the command, the result, the modes).
+    pub reason: String,
+}
