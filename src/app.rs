@@ -31,19 +31,42 @@ pub fn detector_plugin(cfg: &EhcConfig) -> Result<DetectorPlugin, DetectorError>
 #[derive(Resource, Debug, Clone)]
 pub struct DetectorUnavailable(pub String);
 
-/// The optical flow: the OpenCV tracker on pixels, or its simulated counterpart when the
-/// simulated camera publishes truth alone.
-fn add_flow(app: &mut App, cfg: &EhcConfig) {
-    match cfg.sim.camera.output {
-        CameraOutput::Truth => app.add_plugins(SimulatedFlowPlugin(cfg.tracker.simulated.clone())),
-        CameraOutput::Pixels => app.add_plugins(FlowTrackerPlugin { config: cfg.tracker.clone() }),
+/// What the optical flow runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FlowInput {
+    /// Camera pixels: the OpenCV tracker (hardware, and the simulator's rendering camera).
+    Pixels,
+    /// The simulated camera's truth alone: the tracker's simulated counterpart.
+    Truth,
+}
+
+impl FlowInput {
+    /// What a simulated run's camera (`[sim.camera] output`) gives the flow.
+    pub fn of_sim_camera(cfg: &EhcConfig) -> Self {
+        match cfg.sim.camera.output {
+            CameraOutput::Truth => Self::Truth,
+            CameraOutput::Pixels => Self::Pixels,
+        }
+    }
+}
+
+fn add_flow(app: &mut App, cfg: &EhcConfig, flow: FlowInput) {
+    match flow {
+        FlowInput::Truth => app.add_plugins(SimulatedFlowPlugin(cfg.tracker.simulated.clone())),
+        FlowInput::Pixels => app.add_plugins(FlowTrackerPlugin { config: cfg.tracker.clone() }),
     };
 }
 
 impl EhcAutonomyPlugins<'_> {
-    /// Add the autonomy plugins to `app`. A detector that cannot be made is logged and left out
-    /// ([`DetectorUnavailable`] says why; `run_scenario` refuses such a run).
+    /// Add the autonomy plugins to `app` for a simulated run (the flow follows `[sim.camera]
+    /// output`). A detector that cannot be made is logged and left out ([`DetectorUnavailable`]
+    /// says why; `run_scenario` and `ehc run` refuse such a run).
     pub fn add_to(&self, app: &mut App) {
+        self.add_with(app, FlowInput::of_sim_camera(self.0));
+    }
+
+    /// Add the autonomy plugins to `app` with the flow on `flow`.
+    pub fn add_with(&self, app: &mut App, flow: FlowInput) {
         let cfg = self.0;
         match detector_plugin(cfg) {
             Ok(detector) => {
@@ -54,7 +77,7 @@ impl EhcAutonomyPlugins<'_> {
                 app.insert_resource(DetectorUnavailable(e.to_string()));
             }
         }
-        add_flow(app, cfg);
+        add_flow(app, cfg, flow);
         app.add_plugins(TagRadioPlugin::new(cfg.tag_radio.clone()))
             .add_plugins(GpsPlugin::new(cfg.gps.clone()))
             .add_plugins(AssociationPlugin::new(cfg.association.clone()))

@@ -76,6 +76,10 @@ pub struct EhcConfig {
     pub output: OutputConfig,
     /// `[campaign]`: the ranges `ehc campaign` draws runs from.
     pub campaign: crate::campaign::CampaignConfig,
+    /// `[camera]`: the hardware camera (`ehc run`; `ehc sim` uses `[sim.camera]`).
+    pub camera: ehc_camera::CameraConfig,
+    /// `[sound]`: the hardware bee-sound player (`ehc run`).
+    pub sound: crate::hardware::sound::SoundConfig,
 }
 
 impl Validate for ScenarioInfo {
@@ -112,6 +116,8 @@ impl Validate for EhcConfig {
         v.section("sim", &self.sim);
         v.section("output", &self.output);
         v.section("campaign", &self.campaign);
+        v.section("camera", &self.camera);
+        v.section("sound", &self.sound);
         if self.sim.camera.output == ehc_sim::camera::CameraOutput::Truth
             && self.detector.backend != ehc_detector::config::DetectorBackend::Simulated
         {

@@ -10,6 +10,9 @@
 //! * [`record`] — outcome metrics and `trajectories.csv` from the simulator's ground truth.
 //! * [`report`] — `report.json`.
 //! * [`plot`] — `map.png`.
+//! * [`hardware`] — `ehc run`: the same autonomy against MAVLink, the serial XBee, a camera and
+//!   a sound player.
+//! * [`logging`] — the CLI's `log` backend (stderr, `EHC_LOG`).
 //! * [`detect`] — `ehc detect` and `ehc bench detector`: the real network on an image or video.
 //! * [`render`] — `ehc render`: the simulated camera's frames and ground truth, MOTChallenge layout.
 //! * [`replay`] — `ehc replay`: the real detector and the tracker on recorded footage, at full speed.
@@ -20,6 +23,8 @@ pub mod app;
 pub mod campaign;
 pub mod config;
 pub mod detect;
+pub mod hardware;
+pub mod logging;
 pub mod plot;
 pub mod record;
 pub mod render;

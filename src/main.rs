@@ -42,6 +42,27 @@ enum Command {
         #[arg(long, value_name = "N", default_value_t = 3)]
         repeat: u32,
     },
+    /// Run the autonomy on the drone against real devices: the MAVLink flight controller, the
+    /// serial XBee, the camera and the sound player (configs/jetson.toml). Writes events.jsonl
+    /// as it goes and run.json at the end; stops on Ctrl-C / SIGTERM.
+    Run {
+        /// Configuration overlaid on the base configuration (e.g. configs/jetson.toml)
+        #[arg(long, value_name = "FILE")]
+        config: PathBuf,
+        /// Base configuration with every parameter [default: configs/default.toml]
+        #[arg(long, value_name = "FILE")]
+        base: Option<PathBuf>,
+        /// Output directory (created if missing)
+        #[arg(long, value_name = "DIR", default_value = "out/run")]
+        out: PathBuf,
+        /// Stop after this many seconds
+        #[arg(long, value_name = "S")]
+        duration: Option<f64>,
+        /// Stop when the mission is over (a sortie flown, aborted, or handed to the autopilot)
+        /// and the vehicle is on the ground, disarmed; otherwise wait for the next dispatch
+        #[arg(long)]
+        once: bool,
+    },
     /// Run many randomized intrusions of a scenario in parallel and summarise them
     /// (summary.json, histograms, a map of all tracks).
     Campaign {
@@ -199,13 +220,31 @@ enum BenchTarget {
 }
 
 fn main() -> ExitCode {
+    ehc::logging::init();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes, `: `-separated, leaving out a cause whose text the message
+/// already holds (many errors quote their source in their own message).
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let part = cause.to_string();
+        if text.contains(&part) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&part);
+    }
+    text
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -252,6 +291,51 @@ fn run(cli: Cli) -> Result<()> {
             for f in &output.files {
                 println!("wrote {}", f.display());
             }
+            Ok(())
+        }
+        Command::Run { config, base, out, duration, once } => {
+            if let Some(d) = duration {
+                anyhow::ensure!(
+                    d.is_finite() && d > 0.0,
+                    "--duration must be a positive number of seconds, got {d}"
+                );
+            }
+            let cfg = load(&base.unwrap_or_else(default_config_path), Some(&config))?;
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let flag = stop.clone();
+            ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed))
+                .context("cannot install the SIGINT/SIGTERM handler")?;
+            let options = ehc::hardware::HardwareOptions {
+                out_dir: out.clone(),
+                duration_s: duration,
+                once,
+                echo_events: true,
+                stop,
+            };
+            let s = ehc::hardware::run_hardware(&cfg, &options)?;
+            println!(
+                "ran {:.1} s ({} steps), ended by {}: mission {}, {} sorties flown, {} aborted, failsafes {:?}",
+                s.wall_seconds,
+                s.steps,
+                s.ended_because,
+                s.final_state,
+                s.sorties_completed,
+                s.sorties_aborted,
+                s.failsafes
+            );
+            let d = &s.devices;
+            println!(
+                "camera {} frames ({} published, {} reconnects), detector {} runs, tags {} reports, flight controller {} ({} setpoints), peak memory {}",
+                d.camera_frames_captured,
+                d.camera_frames_published,
+                d.camera_reconnects,
+                d.detector_runs,
+                d.tag_reports,
+                if d.fc_connected { d.fc_firmware.as_str() } else { "not connected" },
+                d.fc_setpoints_sent,
+                s.peak_memory_mb.map_or("unknown".into(), |m| format!("{m:.0} MB"))
+            );
+            println!("wrote {} and {}", out.join("events.jsonl").display(), out.join("run.json").display());
             Ok(())
         }
         Command::Campaign { scenario, config, runs, seed, jobs, out } => {

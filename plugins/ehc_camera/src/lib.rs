@@ -11,7 +11,21 @@
 //! counts the reconnections; a video file that ends is reported as ended, not reopened.
 //!
 //! [`VideoCaptureCameraPlugin::open`] fails with a clear [`CameraError`] when the source cannot
-//! be opened at start.
+//! be opened at start. [`VideoCaptureCameraPlugin::from_config`] opens the `[camera]` section's
+//! source ([`CameraConfig`]), with its file pacing and looping.
+//!
+//! # Reads
+//! `CameraCommand` (on/off), `ControlStep` (the stamp's clock).
+//!
+//! # Writes
+//! `CameraFrame` (RGB8), in `EhcPhase::Sense`; the [`VideoCaptureCamera`] resource (counters).
+//! If a `CameraGeometry` resource exists (the `[camera]` calibration) and frames come at
+//! another size, the geometry is rescaled to the frames (same field of view) and that is
+//! logged once, so pixels and rays stay consistent.
+pub mod config;
+
+pub use config::CameraConfig;
+
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -21,6 +35,7 @@ use std::time::{Duration, Instant};
 use bevy::prelude::*;
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use ehc_core::EhcPhase;
+use ehc_core::camera::CameraGeometry;
 use ehc_core::messages::{CameraCommand, CameraFrame};
 use ehc_core::time::ControlStep;
 use opencv::core::Mat;
@@ -94,6 +109,7 @@ struct Captured {
 struct Counters {
     captured: AtomicU64,
     reconnects: AtomicU64,
+    loops: AtomicU64,
     ended: AtomicBool,
     stop: AtomicBool,
 }
@@ -120,6 +136,10 @@ impl VideoCaptureCamera {
     /// Times the device was reopened after a failed read.
     pub fn reconnects(&self) -> u64 {
         self.counters.reconnects.load(Ordering::Relaxed)
+    }
+    /// Times a looping video file started again.
+    pub fn loops(&self) -> u64 {
+        self.counters.loops.load(Ordering::Relaxed)
     }
     /// Whether a video file has ended.
     pub fn ended(&self) -> bool {
@@ -155,6 +175,7 @@ fn capture_loop(
     counters: Arc<Counters>,
     reconnect_interval: Duration,
     pace: Option<Duration>,
+    loop_file: bool,
 ) {
     let mut bgr = Mat::default();
     while !counters.stop.load(Ordering::Relaxed) {
@@ -173,6 +194,14 @@ fn capture_loop(
         let started = Instant::now();
         let ok = cap.read(&mut bgr).unwrap_or(false) && !bgr.empty();
         if !ok {
+            if matches!(source, CameraSource::File(_))
+                && loop_file
+                && cap.get(videoio::CAP_PROP_FRAME_COUNT).unwrap_or(0.0) > 0.0
+                && cap.set(videoio::CAP_PROP_POS_FRAMES, 0.0).unwrap_or(false)
+            {
+                counters.loops.fetch_add(1, Ordering::Relaxed);
+                continue;
+            }
             if matches!(source, CameraSource::File(_)) {
                 counters.ended.store(true, Ordering::Relaxed);
                 return;
@@ -203,6 +232,8 @@ pub struct VideoCaptureCameraPlugin {
     /// For a file: pace the reads at this frame rate (a camera paces itself); `None` reads
     /// as fast as it decodes.
     pub file_rate_hz: Option<f64>,
+    /// For a file: start again at its end instead of ending.
+    pub loop_file: bool,
 }
 
 impl VideoCaptureCameraPlugin {
@@ -214,7 +245,21 @@ impl VideoCaptureCameraPlugin {
             capture: std::sync::Mutex::new(Some(capture)),
             reconnect_interval: Duration::from_millis(500),
             file_rate_hz: None,
+            loop_file: false,
         })
+    }
+
+    /// Opens the `[camera]` section's source with its reconnect interval, file rate and looping.
+    pub fn from_config(config: &CameraConfig) -> Result<Self, CameraError> {
+        let source = config.parsed_source().map_err(|reason| CameraError::Open {
+            source_name: format!("camera source `{}`", config.source),
+            reason,
+        })?;
+        let mut plugin = Self::open(source)?;
+        plugin.reconnect_interval = Duration::from_secs_f64(config.reconnect_interval_s);
+        plugin.file_rate_hz = (config.file_rate_hz > 0.0).then_some(config.file_rate_hz);
+        plugin.loop_file = config.loop_file;
+        Ok(plugin)
     }
 }
 
@@ -223,11 +268,12 @@ impl Plugin for VideoCaptureCameraPlugin {
         let capture = self.capture.lock().unwrap_or_else(|e| e.into_inner()).take();
         let (tx, rx) = crossbeam_channel::bounded(4);
         let counters = Arc::new(Counters::default());
-        let (source, c, interval) = (self.source.clone(), counters.clone(), self.reconnect_interval);
+        let (source, c, interval, looping) =
+            (self.source.clone(), counters.clone(), self.reconnect_interval, self.loop_file);
         let pace = self.file_rate_hz.filter(|r| *r > 0.0).map(|r| Duration::from_secs_f64(1.0 / r));
         let thread = std::thread::Builder::new()
             .name("ehc_camera".into())
-            .spawn(move || capture_loop(source, capture, tx, c, interval, pace))
+            .spawn(move || capture_loop(source, capture, tx, c, interval, pace, looping))
             .expect("spawn the camera thread");
         app.insert_resource(VideoCaptureCamera {
             frames: rx,
@@ -247,6 +293,7 @@ fn publish_frames(
     mut camera: ResMut<VideoCaptureCamera>,
     step: Option<Res<ControlStep>>,
     mut power: MessageReader<CameraCommand>,
+    geometry: Option<ResMut<CameraGeometry>>,
     mut out: MessageWriter<CameraFrame>,
 ) {
     if let Some(c) = power.read().last() {
@@ -259,6 +306,19 @@ fn publish_frames(
     // The loop's clock when available (`ControlStep`), minus how long ago the frame was taken.
     let now_s = step.map_or_else(|| camera.started.elapsed().as_secs_f64(), |s| s.elapsed_s());
     let stamp_s = (now_s - newest.at.elapsed().as_secs_f64()).max(0.0);
+    if let Some(mut g) = geometry
+        && (g.width_px, g.height_px) != (newest.width, newest.height)
+    {
+        let scale = newest.width as f32 / g.width_px as f32;
+        log::warn!(
+            target: "ehc_camera",
+            "frames are {}x{}, the camera geometry {}x{}: geometry rescaled to the frames (focal {:.1} -> {:.1} px)",
+            newest.width, newest.height, g.width_px, g.height_px, g.focal_px, g.focal_px * scale
+        );
+        g.focal_px *= scale;
+        g.width_px = newest.width;
+        g.height_px = newest.height;
+    }
     let frame_id = camera.next_frame_id;
     camera.next_frame_id += 1;
     camera.published += 1;

@@ -80,3 +80,48 @@ fn a_source_that_cannot_be_opened_is_a_clear_error() {
     let e = VideoCaptureCameraPlugin::open(CameraSource::Device(97)).err().expect("no /dev/video97");
     assert!(e.to_string().contains("/dev/video97"), "{e}");
 }
+
+#[test]
+fn a_looping_file_starts_again_and_frames_of_another_size_rescale_the_geometry() {
+    let config = ehc_camera::CameraConfig {
+        source: format!("file:{VTEST}"),
+        file_rate_hz: 0.0,
+        loop_file: true,
+        ..Default::default()
+    };
+    let geometry = config.geometry();
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        EhcCorePlugin::simulated(50.0, 1),
+        VideoCaptureCameraPlugin::from_config(&config).unwrap(),
+    ))
+    .insert_resource(geometry)
+    .init_resource::<Seen>()
+    .add_systems(FixedUpdate, collect.after(ehc_core::EhcPhase::Sense));
+    app.update();
+    // vtest.avi has 795 frames; decoded unpaced it ends within seconds, and starts again.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let looped = |app: &App| {
+        let c = app.world().resource::<VideoCaptureCamera>();
+        c.loops() >= 1 && c.captured() > 800
+    };
+    while !looped(&app) && Instant::now() < deadline {
+        app.world_mut().run_schedule(FixedUpdate);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let camera = app.world().resource::<VideoCaptureCamera>();
+    assert!(camera.loops() >= 1 && !camera.ended(), "loops {} ended {}", camera.loops(), camera.ended());
+    assert!(camera.captured() > 800, "{}", camera.captured());
+    // The 1280x720 calibration, seen through 768x576 frames: same field of view.
+    let g = *app.world().resource::<ehc_core::camera::CameraGeometry>();
+    assert_eq!((g.width_px, g.height_px), (768, 576));
+    assert!((g.focal_px - geometry.focal_px * 768.0 / 1280.0).abs() < 1e-3, "{g:?}");
+}
+
+#[test]
+fn a_bad_source_in_the_config_is_an_error_naming_it() {
+    let config = ehc_camera::CameraConfig { source: "usb:0".into(), ..Default::default() };
+    let e = VideoCaptureCameraPlugin::from_config(&config).err().expect("bad source").to_string();
+    assert!(e.contains("usb:0") && e.contains("unknown source kind"), "{e}");
+}

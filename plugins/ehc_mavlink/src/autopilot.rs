@@ -691,6 +691,7 @@ impl AutopilotLink {
                 f.sends += 1;
                 f.deadline_s = now_s + self.cfg.command_ack_timeout_s;
                 self.in_flight = Some(f);
+                self.counters.commands_sent += 1;
                 out.push(self.command_message(target_sys, target_comp, &f));
             }
         }
@@ -699,6 +700,7 @@ impl AutopilotLink {
         {
             let f = InFlight { pending, sends: 1, deadline_s: now_s + self.cfg.command_ack_timeout_s };
             self.in_flight = Some(f);
+            self.counters.commands_sent += 1;
             out.push(self.command_message(target_sys, target_comp, &f));
         }
         out
@@ -1023,6 +1025,7 @@ mod tests {
         link.on_message(7.6, &AP, &ack(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, MavResult::MAV_RESULT_ACCEPTED));
         assert!(commands(&link.poll(9.0)).is_empty());
         assert_eq!(link.counters().commands_accepted, 1);
+        assert_eq!(link.counters().commands_sent, 5, "4 sends of LAND, 1 of RTL");
     }
 
     #[test]

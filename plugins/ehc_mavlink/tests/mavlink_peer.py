@@ -12,7 +12,13 @@ ehc's decoder. It behaves like a small PX4 or ArduPilot Copter on UDP:
   needs the companion mode (OFFBOARD / GUIDED); ArduPilot's NAV_TAKEOFF needs GUIDED and armed;
 * kinematics: while armed it flies the latest SET_POSITION_TARGET_LOCAL_NED velocity (body NED
   frame, rotated by its heading), or climbs to a takeoff altitude at 1 m/s;
-* `--silent-after S`: from then on it sends nothing (a dead link) but keeps recording.
+* `--silent-after S`: from then on it sends nothing (a dead link) but keeps recording;
+* `--fly-yaw`: the heading follows the setpoints' yaw rate (else it stays at 30°);
+* `--auto-disarm S`: disarms after S seconds on the ground, armed and not climbing (PX4's
+  COM_DISARM_LAND, 2 s by default);
+* `--exit-after-landing S`: ends (and reports) S seconds after it disarmed on the ground
+  following a flight, instead of waiting for `--duration`;
+* `--home LAT,LON`: where it stands (default 7.957,80.76).
 
 It records what it decoded and writes a JSON report when `--duration` is over.
 """
@@ -43,6 +49,10 @@ def main():
     ap.add_argument("--duration", type=float, required=True, help="seconds until the report is written")
     ap.add_argument("--silent-after", type=float, default=None, help="stop sending after this many seconds")
     ap.add_argument("--drop-arm-acks", type=int, default=0, help="ignore the first N arm commands (no ACK)")
+    ap.add_argument("--fly-yaw", action="store_true", help="integrate the setpoints' yaw rate")
+    ap.add_argument("--auto-disarm", type=float, default=None, help="disarm after S s landed")
+    ap.add_argument("--exit-after-landing", type=float, default=None, help="end S s after landing")
+    ap.add_argument("--home", default="7.957,80.76", help="LAT,LON of the start")
     ap.add_argument("--report", required=True)
     args = ap.parse_args()
 
@@ -55,8 +65,12 @@ def main():
     unix0 = time.time()
     now = lambda: time.monotonic() - t0  # noqa: E731
 
+    home_lat, home_lon = (float(v) for v in args.home.split(","))
     state = {"armed": False, "custom_mode": 0, "north": 0.0, "east": 0.0, "up": 0.0,
-             "vel_body": (0.0, 0.0, 0.0), "takeoff_alt": None}
+             "vel_body": (0.0, 0.0, 0.0), "yaw_rate": 0.0, "heading_deg": HEADING_DEG,
+             "takeoff_alt": None}
+    flight = {"max_up_m": 0.0, "max_distance_m": 0.0, "flew": False, "landed_since": None,
+              "disarmed_after_flight_at": None, "auto_disarms": 0}
     counts = {}
     setpoints = []
     commands = []
@@ -124,6 +138,7 @@ def main():
                                   "target": [msg.target_system, msg.target_component],
                                   "src": [msg.get_srcSystem(), msg.get_srcComponent()]})
                 state["vel_body"] = (msg.vx, msg.vy, msg.vz)
+                state["yaw_rate"] = msg.yaw_rate
             elif name == "COMMAND_LONG":
                 on_command(msg, t)
             elif name == "HEARTBEAT":
@@ -141,25 +156,53 @@ def main():
                 vd = -1.0
             else:
                 vx, vy, vz = state["vel_body"]
-                h = math.radians(HEADING_DEG)
+                if args.fly_yaw:
+                    state["heading_deg"] = (state["heading_deg"] + math.degrees(state["yaw_rate"]) * dt) % 360.0
+                h = math.radians(state["heading_deg"])
                 vn, ve, vd = vx * math.cos(h) - vy * math.sin(h), vx * math.sin(h) + vy * math.cos(h), vz
             state["north"] += vn * dt
             state["east"] += ve * dt
             state["up"] = max(0.0, state["up"] - vd * dt)
         on_ground = state["up"] < 0.2
+        flight["max_up_m"] = max(flight["max_up_m"], state["up"])
+        flight["max_distance_m"] = max(flight["max_distance_m"], math.hypot(state["north"], state["east"]))
+        if state["armed"] and state["up"] > 1.0:
+            flight["flew"] = True
+        climbing = state["vel_body"][2] < -0.1
+        if state["armed"] and on_ground and not climbing:
+            if flight["landed_since"] is None:
+                flight["landed_since"] = t
+            if args.auto_disarm is not None and t - flight["landed_since"] >= args.auto_disarm:
+                state["armed"] = False
+                flight["auto_disarms"] += 1
+        else:
+            flight["landed_since"] = None
+        if flight["flew"] and not state["armed"] and on_ground and flight["disarmed_after_flight_at"] is None:
+            flight["disarmed_after_flight_at"] = t
+        if (args.exit_after_landing is not None and flight["disarmed_after_flight_at"] is not None
+                and t - flight["disarmed_after_flight_at"] >= args.exit_after_landing):
+            break
 
         if silent:
             continue
         boot_ms = int(t * 1000)
         if t >= next_fast:
             next_fast = t + 0.1
-            lat = 7.957 + state["north"] / 111_000.0
-            lon = 80.76 + state["east"] / (111_000.0 * math.cos(math.radians(7.957)))
+            # Metres per degree on WGS84 at the home latitude (meridian and parallel radii).
+            phi = math.radians(home_lat)
+            a, e2 = 6378137.0, 6.69437999014e-3
+            w = 1.0 - e2 * math.sin(phi) ** 2
+            m_per_deg_lat = math.radians(a * (1.0 - e2) / w ** 1.5)
+            m_per_deg_lon = math.radians(a / math.sqrt(w) * math.cos(phi))
+            lat = home_lat + state["north"] / m_per_deg_lat
+            lon = home_lon + state["east"] / m_per_deg_lon
             mav.global_position_int_send(boot_ms, int(lat * 1e7), int(lon * 1e7),
                                          int((150.0 + state["up"]) * 1000), int(state["up"] * 1000),
                                          int(vn * 100), int(ve * 100), int(vd * 100),
-                                         int(HEADING_DEG * 100))
-            mav.attitude_send(boot_ms, 0.05, -0.1, math.radians(HEADING_DEG), 0.0, 0.0, 0.0)
+                                         int(state["heading_deg"] * 100))
+            yaw = math.radians(state["heading_deg"])
+            mav.attitude_send(boot_ms, 0.05, -0.1, yaw if yaw <= math.pi else yaw - 2 * math.pi, 0.0, 0.0,
+                              state["yaw_rate"] if args.fly_yaw else 0.0)
         if t >= next_slow:
             next_slow = t + 1.0
             base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -197,7 +240,9 @@ def main():
         },
         "commands": commands,
         "final": {"armed": state["armed"], "custom_mode": state["custom_mode"], "up_m": state["up"],
-                  "north_m": state["north"], "east_m": state["east"]},
+                  "north_m": state["north"], "east_m": state["east"], "heading_deg": state["heading_deg"]},
+        "flight": flight,
+        "ended_s": now(),
     }
     with open(args.report, "w") as f:
         json.dump(report, f, indent=1, allow_nan=False)

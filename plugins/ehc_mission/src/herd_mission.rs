@@ -164,6 +164,9 @@ pub struct Sortie {
     pub arming_failures: Vec<String>,
     /// The backend said the flight controller's link is down (`FlightControllerEvent`).
     pub fc_link_down: bool,
+    /// A dispatch that came while Idle before the vehicle could take it (no vehicle state yet,
+    /// or not on the ground): taken as soon as it can be.
+    pub pending_dispatch: Option<DispatchRequest>,
     /// Whether "tag stale" was reported in this herding phase.
     pub tag_stale_reported: bool,
     /// The drone's current, filtered, amperes.
@@ -343,7 +346,13 @@ fn advance(
     update_tags(sortie, &mut reports, h.velocity_filter_s);
     let latest_tracks = tracks.read().last().cloned();
     let latest_servo = servo.read().last().cloned();
-    let requests: Vec<DispatchRequest> = dispatch.read().cloned().collect();
+    // A dispatch is kept until the vehicle can take it (on hardware the ground base may call
+    // before the flight controller is heard): only while Idle, the latest one.
+    if let Some(r) = dispatch.read().last().cloned()
+        && *state.get() == MissionState::Idle
+    {
+        sortie.pending_dispatch = Some(r);
+    }
     let fc: Vec<FlightControllerEvent> = fc_events.read().cloned().collect();
     for e in &fc {
         match e.kind {
@@ -479,7 +488,7 @@ fn advance(
     if !t.done {
         match s {
             MissionState::Idle => {
-                if let Some(r) = requests.first().filter(|_| vs.landed) {
+                if let Some(r) = sortie.pending_dispatch.take_if(|_| vs.landed) {
                     sortie.target_tag = Some(r.tag_id);
                     sortie.herd_tags = config
                         .herds
