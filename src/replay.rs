@@ -94,6 +94,21 @@ pub struct ReplaySummary {
     pub results: PathBuf,
     /// The detections file.
     pub det: PathBuf,
+    /// CPU time of the process (all threads, user + system) during the replay, seconds.
+    pub cpu_s: Option<f64>,
+    /// Peak resident memory of the process (VmHWM), bytes.
+    pub peak_rss_bytes: Option<u64>,
+}
+
+/// CPU time of this process so far (all threads, user + system), seconds, from
+/// `/proc/self/stat` (fields 14 and 15, in USER_HZ = 100 ticks per second on Linux).
+pub fn process_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // The command name (field 2) may hold spaces; the fields after its ')' are plain.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let (utime, stime): (u64, u64) = (fields.get(11)?.parse().ok()?, fields.get(12)?.parse().ok()?);
+    Some((utime + stime) as f64 / 100.0)
 }
 
 impl ReplaySummary {
@@ -188,6 +203,7 @@ pub fn replay_video(
     let (mut width, mut height) = (0, 0);
     let [mut decode, mut detect, mut track, mut annotate] = [Duration::ZERO; 4];
     let started = Instant::now();
+    let cpu_at_start = process_cpu_s();
     loop {
         if options.max_frames.is_some_and(|m| n >= m) {
             break;
@@ -234,6 +250,7 @@ pub fn replay_video(
         n += 1;
     }
     let wall = started.elapsed();
+    let cpu_s = process_cpu_s().zip(cpu_at_start).map(|(end, start)| end - start);
     anyhow::ensure!(n > 0, "{} holds no frame OpenCV can decode", options.video.display());
     det_file.flush().with_context(|| format!("cannot write {}", det_path.display()))?;
     let results_path = options.out_dir.join("results.txt");
@@ -260,6 +277,8 @@ pub fn replay_video(
         annotate,
         annotated,
         results: results_path,
+        cpu_s,
+        peak_rss_bytes: crate::run::peak_rss_bytes(),
         det: det_path,
     })
 }
@@ -285,6 +304,12 @@ pub fn print_summary(s: &ReplaySummary, video: &Path) {
         s.detect.as_secs_f64() * 1e3 / s.detector_runs.max(1) as f64,
         per_frame(s.track),
         per_frame(s.annotate)
+    );
+    println!(
+        "CPU {} ({} of one core); peak memory {}",
+        s.cpu_s.map_or("unknown".into(), |c| format!("{c:.2} s")),
+        s.cpu_s.map_or("unknown".into(), |c| format!("{:.0}%", 100.0 * c / s.wall.as_secs_f64().max(1e-9))),
+        s.peak_rss_bytes.map_or("unknown".into(), |b| format!("{:.0} MB", b as f64 / 1e6))
     );
     println!(
         "{} detections -> {} track boxes ({} from flow), {} tracks",

@@ -43,6 +43,11 @@ fn replay_tracks_people_in_vtest_and_writes_video_results_and_fps() {
         .unwrap_or_else(|| panic!("no FPS printed: {stdout}"));
     assert!(fps > 0.0, "{stdout}");
     assert!(stdout.contains("(8 runs,"), "{stdout}");
+    // CPU time and peak memory, measured from /proc: the model and frames take tens of MB.
+    let line = stdout.lines().find(|l| l.starts_with("CPU ")).unwrap_or_else(|| panic!("{stdout}"));
+    let mb: f64 = line.rsplit("peak memory ").next().unwrap().trim_end_matches(" MB").parse().unwrap();
+    assert!(mb > 20.0 && mb < 2000.0, "{line}");
+    assert!(!line.contains("unknown"), "{line}");
 
     let video = out.join("tracks.avi");
     assert!(std::fs::metadata(&video).unwrap().len() > 10_000, "{stdout}");
