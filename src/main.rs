@@ -152,6 +152,9 @@ enum Command {
         /// Stop after this many frames
         #[arg(long, value_name = "N")]
         frames: Option<u64>,
+        /// Resize the footage first, e.g. 1280x720 (the drone camera's resolution)
+        #[arg(long, value_name = "WxH", value_parser = parse_size)]
+        size: Option<(u32, u32)>,
     },
     /// Benchmarks that print figures.
     Bench {
@@ -227,6 +230,16 @@ fn main() -> ExitCode {
             eprintln!("error: {}", error_chain(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// `WxH`, both 16..=8192.
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}`: expected WIDTHxHEIGHT, e.g. 1280x720"))?;
+    let side = |v: &str| v.parse::<u32>().ok().filter(|v| (16..=8192).contains(v));
+    match (side(w), side(h)) {
+        (Some(w), Some(h)) => Ok((w, h)),
+        _ => Err(format!("`{s}`: width and height must be whole numbers from 16 to 8192")),
     }
 }
 
@@ -437,10 +450,10 @@ fn run(cli: Cli) -> Result<()> {
                 max_frames,
             )
         }
-        Command::Replay { video, out, config, detect_every, frames } => {
+        Command::Replay { video, out, config, detect_every, frames, size } => {
             let cfg = load(&config.unwrap_or_else(default_config_path), None)?;
             let options =
-                ehc::replay::ReplayOptions { video, out_dir: out, detect_every, max_frames: frames };
+                ehc::replay::ReplayOptions { video, out_dir: out, detect_every, max_frames: frames, size };
             let summary = ehc::replay::replay_video(&cfg.detector, &cfg.association, &cfg.tracker, &options)?;
             ehc::replay::print_summary(&summary, &options.video);
             Ok(())

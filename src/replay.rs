@@ -41,6 +41,8 @@ pub struct ReplayOptions {
     pub detect_every: Option<u32>,
     /// Stop after this many frames.
     pub max_frames: Option<u64>,
+    /// Resize the footage to this size first (width, height): the drone camera's resolution.
+    pub size: Option<(u32, u32)>,
 }
 
 /// Where the annotated footage went.
@@ -186,6 +188,7 @@ pub fn replay_video(
         anyhow::ensure!(n >= 1, "--detect-every must be at least 1, got 0");
     }
     let mut frames = VideoFrames::open(&options.video)?;
+    frames.resize_to = options.size;
     let (mut net, _, config) = crate::detect::load_detector(detector)?;
     let every_n = u64::from(options.detect_every.unwrap_or(config.detect_every_n_frames).max(1));
     std::fs::create_dir_all(&options.out_dir)

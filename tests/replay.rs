@@ -112,3 +112,38 @@ fn replay_errors_name_the_video() {
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("junk.avi") && !stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn replay_resizes_footage_to_the_camera_size_and_reads_image_sequences() {
+    let dir = common::temp_dir("replay-size");
+    let out = dir.join("out");
+    let o = ehc(&[
+        "replay", "--video", common::VTEST, "--frames", "4", "--size", "640x360", "--out", out.to_str().unwrap(),
+    ]);
+    let (stdout, stderr) = text(&o);
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.starts_with("replayed 4 frames (640x360"), "{stdout}");
+    // The annotated frames, written as a video, come back at that size.
+    let mut v = ehc_detector::media::VideoFrames::open(&out.join("tracks.avi")).unwrap();
+    let f = v.next_frame().unwrap().unwrap();
+    assert_eq!((f.width, f.height), (640, 360));
+
+    // An image sequence (`ehc render`'s layout) reads as a video.
+    let seq = dir.join("img1");
+    std::fs::create_dir_all(&seq).unwrap();
+    for i in 1..=3u32 {
+        let img = image::RgbImage::from_fn(96, 64, |x, y| image::Rgb([(x * 2) as u8, (y * 3) as u8, (i * 40) as u8]));
+        img.save(seq.join(format!("{i:06}.png"))).unwrap();
+    }
+    let pattern = seq.join("%06d.png");
+    let o = ehc(&["replay", "--video", pattern.to_str().unwrap(), "--out", dir.join("out2").to_str().unwrap()]);
+    let (stdout, stderr) = text(&o);
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.starts_with("replayed 3 frames (96x64"), "{stdout}");
+
+    for bad in ["1280", "10x10", "1280x720x3", "wide"] {
+        let o = ehc(&["replay", "--video", common::VTEST, "--size", bad]);
+        let (_, stderr) = text(&o);
+        assert!(!o.status.success() && stderr.contains(bad), "{bad}: {stderr}");
+    }
+}

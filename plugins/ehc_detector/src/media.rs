@@ -9,6 +9,23 @@ use opencv::{imgcodecs, imgproc, videoio};
 
 use crate::labels::LabelMap;
 
+/// Whether `path` is an OpenCV image-sequence pattern (`DIR/%06d.png`) whose first frame, or
+/// frame 0, exists (OpenCV's `CAP_IMAGES` reads such sequences as a video).
+pub fn is_image_sequence(path: &Path) -> bool {
+    let Some(name) = path.file_name().and_then(|n| n.to_str()) else { return false };
+    let Some((head, tail)) = name.split_once('%') else { return false };
+    let Some(d) = tail.find('d') else { return false };
+    let (width, rest) = (&tail[..d], &tail[d + 1..]);
+    let width: usize = match width.trim_start_matches('0') {
+        "" => 0,
+        w => match w.parse() {
+            Ok(w) => w,
+            Err(_) => return false,
+        },
+    };
+    [0, 1].iter().any(|i| path.with_file_name(format!("{head}{i:0width$}{rest}")).exists())
+}
+
 /// A media error, naming the file.
 #[derive(Debug, thiserror::Error)]
 pub enum MediaError {
@@ -102,12 +119,16 @@ pub struct VideoFrames {
     frame: Mat,
     /// Frames per second the file declares (0 if unknown).
     pub fps: f64,
+    /// Resize every frame to this size (width, height), bilinear.
+    pub resize_to: Option<(u32, u32)>,
+    resized: Mat,
 }
 
 impl VideoFrames {
-    /// Opens a video file.
+    /// Opens a video file, or an image sequence given as a pattern (`DIR/%06d.png`, as
+    /// `ehc render` writes).
     pub fn open(path: &Path) -> Result<Self, MediaError> {
-        if !path.exists() {
+        if !path.exists() && !is_image_sequence(path) {
             return Err(MediaError::Missing(path.to_owned()));
         }
         let read_err = |e: opencv::Error| MediaError::Read { path: path.to_owned(), message: e.to_string() };
@@ -119,7 +140,7 @@ impl VideoFrames {
             });
         }
         let fps = capture.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
-        Ok(Self { capture, path: path.to_owned(), frame: Mat::default(), fps })
+        Ok(Self { capture, path: path.to_owned(), frame: Mat::default(), fps, resize_to: None, resized: Mat::default() })
     }
 
     /// The next frame, or `None` at the end.
@@ -130,6 +151,18 @@ impl VideoFrames {
             .map_err(|e| MediaError::Read { path: self.path.clone(), message: e.to_string() })?;
         if !ok || self.frame.empty() {
             return Ok(None);
+        }
+        if let Some((w, h)) = self.resize_to {
+            imgproc::resize(
+                &self.frame,
+                &mut self.resized,
+                Size::new(w as i32, h as i32),
+                0.0,
+                0.0,
+                imgproc::INTER_LINEAR,
+            )
+            .map_err(|e| MediaError::Read { path: self.path.clone(), message: e.to_string() })?;
+            return bgr_to_rgb(&self.resized, &self.path).map(Some);
         }
         bgr_to_rgb(&self.frame, &self.path).map(Some)
     }
@@ -279,4 +312,24 @@ pub fn mot_det_line(frame_1based: u64, d: &Detection) -> String {
         b.height(),
         d.score
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn image_sequence_patterns_are_recognised_by_their_first_frame() {
+        let dir = std::env::temp_dir().join(format!("ehc-media-seq-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("000001.png"), b"x").unwrap();
+        assert!(is_image_sequence(&dir.join("%06d.png")));
+        assert!(!is_image_sequence(&dir.join("%04d.png")), "no 0001.png");
+        assert!(!is_image_sequence(&dir.join("%06d.jpg")));
+        assert!(!is_image_sequence(&dir.join("000001.png")), "not a pattern");
+        assert!(!is_image_sequence(&dir.join("%6x.png")));
+        std::fs::write(dir.join("frame_0.png"), b"x").unwrap();
+        assert!(is_image_sequence(&dir.join("frame_%d.png")));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
