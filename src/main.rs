@@ -235,7 +235,8 @@ fn main() -> ExitCode {
 
 /// `WxH`, both 16..=8192.
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}`: expected WIDTHxHEIGHT, e.g. 1280x720"))?;
+    let (w, h) =
+        s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}`: expected WIDTHxHEIGHT, e.g. 1280x720"))?;
     let side = |v: &str| v.parse::<u32>().ok().filter(|v| (16..=8192).contains(v));
     match (side(w), side(h)) {
         (Some(w), Some(h)) => Ok((w, h)),

@@ -61,8 +61,8 @@ fn pty() -> (File, String, OwnedFd) {
 fn collar(mut master: File, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<u32> {
     std::thread::spawn(move || {
         let key = TagKey::from_hex(TAG1_KEY).unwrap();
-        let fix = EnuFrame::at_origin(&BASE)
-            .enu_to_geodetic(nalgebra::Vector3::new(TAG_AT[0], TAG_AT[1], 0.0));
+        let fix =
+            EnuFrame::at_origin(&BASE).enu_to_geodetic(nalgebra::Vector3::new(TAG_AT[0], TAG_AT[1], 0.0));
         let mut sequence = 0;
         while !stop.load(Ordering::Relaxed) {
             sequence += 1;
@@ -112,10 +112,31 @@ fn wait_with_timeout(child: &mut Child, limit: Duration, what: &str) -> std::pro
     }
 }
 
-#[test]
-fn a_short_sortie_runs_end_to_end_on_fake_devices() {
+/// What one `ehc run` against the fakes left behind.
+struct Flight {
+    /// `events.jsonl`.
+    events: Vec<Value>,
+    /// `run.json`.
+    run: Value,
+    /// The autopilot's report.
+    peer: Value,
+    /// ehc's console.
+    stdout: String,
+    /// Collar reports written to the pty.
+    reports_sent: u32,
+}
+
+impl Flight {
+    fn kinds(&self) -> Vec<&str> {
+        self.events.iter().map(|e| e["kind"].as_str().unwrap()).collect()
+    }
+}
+
+/// Runs `ehc run EHC_ARGS` against the pymavlink autopilot (with `PEER_ARGS`), a pty XBee
+/// carrying tag 1's reports from [`TAG_AT`], and vtest.avi as the camera.
+fn fly(tag: &str, ehc_args: &[&str], peer_args: &[&str]) -> Flight {
     assert!(Path::new(common::VTEST).exists(), "{} missing: run scripts/setup.sh", common::VTEST);
-    let dir = common::temp_dir("hardware-run");
+    let dir = common::temp_dir(tag);
     let port = free_udp_port();
     let (master, slave_path, _slave) = pty();
     let overlay = format!(
@@ -164,7 +185,9 @@ min_altitude_m = 5.0
     let out = dir.join("out");
 
     let mut ehc = Command::new(env!("CARGO_BIN_EXE_ehc"))
-        .args(["run", "--once", "--duration", "150", "--config"])
+        .args(["run"])
+        .args(ehc_args)
+        .arg("--config")
         .arg(&config)
         .arg("--out")
         .arg(&out)
@@ -180,6 +203,7 @@ min_altitude_m = 5.0
         .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("plugins/ehc_mavlink/tests/mavlink_peer.py"))
         .args(["--connect", &format!("udpout:127.0.0.1:{port}"), "--firmware", "px4"])
         .args(["--duration", "140", "--fly-yaw", "--auto-disarm", "2", "--exit-after-landing", "3"])
+        .args(peer_args)
         .arg("--report")
         .arg(&report)
         .spawn()
@@ -195,14 +219,24 @@ min_altitude_m = 5.0
     let (stdout, stderr) = common::text(&output);
     assert!(status.success(), "ehc run failed: {status}\n{stdout}\n{stderr}");
     assert!(peer_status.success(), "the peer failed: {peer_status}");
-
-    // ehc's log: the whole sortie, in order, every line with its reason.
     let events: Vec<Value> = std::fs::read_to_string(out.join("events.jsonl"))
         .unwrap()
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
-    let kinds: Vec<&str> = events.iter().map(|e| e["kind"].as_str().unwrap()).collect();
+    let run: Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    let peer: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    Flight { events, run, peer, stdout, reports_sent }
+}
+
+#[test]
+fn a_short_sortie_runs_end_to_end_on_fake_devices() {
+    let f = fly("hardware-run", &["--once", "--duration", "150"], &[]);
+    let Flight { events, run, peer: p, stdout, reports_sent } = &f;
+    let reports_sent = *reports_sent;
+    // ehc's log: the whole sortie, in order, every line with its reason.
+    let kinds = f.kinds();
     let at = |k: &str| kinds.iter().position(|x| *x == k).unwrap_or_else(|| panic!("no {k} in {kinds:?}"));
     let order = ["fc_connected", "dispatch", "transit", "acquire", "target_not_found", "land", "landed"];
     let positions: Vec<usize> = order.iter().map(|k| at(k)).collect();
@@ -212,7 +246,6 @@ min_altitude_m = 5.0
     assert!(!kinds.iter().any(|k| k.starts_with("fc_link") || *k == "fc_mode_lost"), "{kinds:?}");
 
     // ehc's summary: every device was used.
-    let run: Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert_eq!(run["ended_because"], "mission_over", "{run:#}");
     assert_eq!(run["final_state"], "Idle");
     assert_eq!(run["sorties_completed"], 1);
@@ -233,8 +266,8 @@ min_altitude_m = 5.0
     assert!(run["vehicle"]["landed"].as_bool().unwrap() && !run["vehicle"]["armed"].as_bool().unwrap());
 
     // What the autopilot decoded: the PX4 sequence, the stream, and the flight it flew.
-    let p: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
-    let names: Vec<&str> = p["commands"].as_array().unwrap().iter().map(|c| c["name"].as_str().unwrap()).collect();
+    let names: Vec<&str> =
+        p["commands"].as_array().unwrap().iter().map(|c| c["name"].as_str().unwrap()).collect();
     let set_mode = names.iter().position(|n| *n == "MAV_CMD_DO_SET_MODE").expect("mode change");
     let arm = names.iter().position(|n| *n == "MAV_CMD_COMPONENT_ARM_DISARM").expect("arm");
     assert!(set_mode < arm, "{names:?}");
@@ -251,7 +284,36 @@ min_altitude_m = 5.0
     let home_error = fin["north_m"].as_f64().unwrap().hypot(fin["east_m"].as_f64().unwrap());
     assert!(home_error < 2.5, "landed {home_error:.1} m from home");
     assert_eq!(p["receive_errors"], 0);
-    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn an_autopilot_gone_silent_in_flight_is_a_lost_link_and_the_mission_stops_commanding() {
+    // The autopilot stops sending 10 s in (after take-off); ehc must say so within
+    // `link_timeout_s` (3 s), go to LinkLost, and stop streaming setpoints.
+    let silent_after = 10.0;
+    let f = fly("hardware-link-lost", &["--duration", "22"], &["--silent-after", "10", "--duration", "24"]);
+    let kinds = f.kinds();
+    let at = |k: &str| kinds.iter().position(|x| *x == k).unwrap_or_else(|| panic!("no {k} in {kinds:?}"));
+    assert!(at("fc_armed") < at("fc_link_lost"), "{kinds:?}");
+    let lost: Vec<&Value> = f.events.iter().filter(|e| e["kind"] == "fc_link_lost").collect();
+    // The backend's event and the mission's transition, which quotes it.
+    assert_eq!(lost.len(), 2, "{kinds:?}");
+    let mission = lost[1]["reason"].as_str().unwrap();
+    assert!(mission.contains("→ LinkLost") && mission.contains("HEARTBEAT"), "{mission}");
+    assert_eq!(f.run["final_state"], "LinkLost", "{:#}", f.run);
+    assert_eq!(f.run["ended_because"], "duration");
+    assert!(f.run["failsafes"].as_array().unwrap().iter().any(|x| x == "fc_link_lost"), "{:#}", f.run);
+    assert_eq!(f.run["devices"]["fc_connected"], false);
+    // Measured on the autopilot's clock: the link was declared lost 3-4.5 s after its last
+    // heartbeat, and the stream stopped within the hold time after that.
+    let p = &f.peer;
+    let last_heartbeat = p["last_heartbeat_sent_s"].as_f64().unwrap();
+    assert!(last_heartbeat <= silent_after && last_heartbeat > silent_after - 1.1, "{last_heartbeat}");
+    let last_setpoint = p["setpoints"]["last_t"].as_f64().unwrap();
+    assert!(last_setpoint > silent_after, "it was streaming when the link went: {last_setpoint}");
+    assert!(last_setpoint < last_heartbeat + 3.0 + 1.5 + 0.5 + 0.5, "still streaming at {last_setpoint} s");
+    assert!(p["flight"]["max_up_m"].as_f64().unwrap() > 5.0);
+    assert!(f.stdout.contains("ended by duration"), "{}", f.stdout);
 }
 
 /// `ehc run` with `extra` TOML overlaid on a config whose devices exist (a pty XBee, the
@@ -270,7 +332,15 @@ fn run_fails_with(tag: &str, extra: &str) -> String {
     let config = dir.join("c.toml");
     std::fs::write(&config, toml::to_string(&table).unwrap()).unwrap();
     let out = dir.join("out");
-    let o = common::ehc(&["run", "--duration", "5", "--config", config.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let o = common::ehc(&[
+        "run",
+        "--duration",
+        "5",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     let (_, stderr) = common::text(&o);
     assert!(!o.status.success(), "{tag}: ehc run should have failed");
     assert_eq!(stderr.matches("error:").count(), 1, "{stderr}");
@@ -282,11 +352,17 @@ fn a_missing_device_or_the_simulated_detector_is_a_clear_error() {
     let e = run_fails_with("hw-no-xbee", "[tag_radio.serial]\npath = \"/dev/ehc-no-such-xbee\"\n");
     assert!(e.contains("tag radio") && e.contains("/dev/ehc-no-such-xbee"), "{e}");
     let e = run_fails_with("hw-no-camera", "[camera]\nsource = \"file:/nonexistent/cam.avi\"\n");
-    assert!(e.contains("camera") && e.contains("/nonexistent/cam.avi") && e.contains("does not exist"), "{e}");
+    assert!(
+        e.contains("camera") && e.contains("/nonexistent/cam.avi") && e.contains("does not exist"),
+        "{e}"
+    );
     let e = run_fails_with("hw-bad-fc", "[mavlink]\nconnection = \"serial:/dev/ehc-no-such-uart:921600\"\n");
     assert!(e.contains("flight controller") && e.contains("/dev/ehc-no-such-uart"), "{e}");
     assert_eq!(e.matches("No such file or directory").count(), 1, "said once: {e}");
-    let e = run_fails_with("hw-sim-detector", "[detector]\nbackend = \"simulated\"\n[sim.camera]\noutput = \"truth\"\n");
+    let e = run_fails_with(
+        "hw-sim-detector",
+        "[detector]\nbackend = \"simulated\"\n[sim.camera]\noutput = \"truth\"\n",
+    );
     assert!(e.contains("real detector") && e.contains("backend = \"onnx\""), "{e}");
     let e = run_fails_with("hw-no-model", "[detector]\nmodel = \"/nonexistent/ssd.onnx\"\n");
     assert!(e.contains("/nonexistent/ssd.onnx"), "{e}");

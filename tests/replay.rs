@@ -118,7 +118,15 @@ fn replay_resizes_footage_to_the_camera_size_and_reads_image_sequences() {
     let dir = common::temp_dir("replay-size");
     let out = dir.join("out");
     let o = ehc(&[
-        "replay", "--video", common::VTEST, "--frames", "4", "--size", "640x360", "--out", out.to_str().unwrap(),
+        "replay",
+        "--video",
+        common::VTEST,
+        "--frames",
+        "4",
+        "--size",
+        "640x360",
+        "--out",
+        out.to_str().unwrap(),
     ]);
     let (stdout, stderr) = text(&o);
     assert!(o.status.success(), "{stdout}\n{stderr}");
@@ -132,11 +140,14 @@ fn replay_resizes_footage_to_the_camera_size_and_reads_image_sequences() {
     let seq = dir.join("img1");
     std::fs::create_dir_all(&seq).unwrap();
     for i in 1..=3u32 {
-        let img = image::RgbImage::from_fn(96, 64, |x, y| image::Rgb([(x * 2) as u8, (y * 3) as u8, (i * 40) as u8]));
+        let img = image::RgbImage::from_fn(96, 64, |x, y| {
+            image::Rgb([(x * 2) as u8, (y * 3) as u8, (i * 40) as u8])
+        });
         img.save(seq.join(format!("{i:06}.png"))).unwrap();
     }
     let pattern = seq.join("%06d.png");
-    let o = ehc(&["replay", "--video", pattern.to_str().unwrap(), "--out", dir.join("out2").to_str().unwrap()]);
+    let o =
+        ehc(&["replay", "--video", pattern.to_str().unwrap(), "--out", dir.join("out2").to_str().unwrap()]);
     let (stdout, stderr) = text(&o);
     assert!(o.status.success(), "{stdout}\n{stderr}");
     assert!(stdout.starts_with("replayed 3 frames (96x64"), "{stdout}");

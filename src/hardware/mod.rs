@@ -210,7 +210,8 @@ pub fn hardware_app(cfg: &EhcConfig, out_dir: &Path, echo_events: bool) -> Resul
     let camera = VideoCaptureCameraPlugin::from_config(&cfg.camera).context("camera ([camera] source)")?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
     let events_path = out_dir.join("events.jsonl");
-    let events = File::create(&events_path).with_context(|| format!("cannot create {}", events_path.display()))?;
+    let events =
+        File::create(&events_path).with_context(|| format!("cannot create {}", events_path.display()))?;
 
     let mut app = App::new();
     app.add_plugins((MinimalPlugins, StatesPlugin, TransformPlugin))
@@ -240,7 +241,8 @@ pub fn hardware_app(cfg: &EhcConfig, out_dir: &Path, echo_events: bool) -> Resul
 }
 
 fn mission_over(world: &World) -> bool {
-    let (Some(sortie), Some(state)) = (world.get_resource::<Sortie>(), world.get_resource::<State<MissionState>>())
+    let (Some(sortie), Some(state)) =
+        (world.get_resource::<Sortie>(), world.get_resource::<State<MissionState>>())
     else {
         return false;
     };
@@ -331,7 +333,11 @@ fn summarise(app: &App, ended_because: &str, wall_seconds: f64, _updates: u64) -
             fc_connected: fc.connected,
             fc_firmware: fc.firmware.into(),
             fc_setpoints_sent: fc.counters.setpoints_sent,
-            fc_commands: [fc.counters.commands_sent, fc.counters.commands_accepted, fc.counters.commands_failed],
+            fc_commands: [
+                fc.counters.commands_sent,
+                fc.counters.commands_accepted,
+                fc.counters.commands_failed,
+            ],
             fc_link_losses: fc.counters.link_losses,
             sound_switched_on: sound.switched_on,
             sound_player_starts: sound.player_starts,

@@ -155,7 +155,12 @@ impl Plugin for SoundPlayerPlugin {
 }
 
 fn spawn(argv: &[String]) -> std::io::Result<Child> {
-    Command::new(&argv[0]).args(&argv[1..]).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null()).spawn()
+    Command::new(&argv[0])
+        .args(&argv[1..])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
 }
 
 /// `Act`: follow the latest `SoundCommand`.
@@ -277,7 +282,11 @@ mod tests {
         step(&mut app, false, 0.3);
         let after_off = std::fs::read_to_string(&marker).unwrap().lines().count();
         step(&mut app, false, 0.3);
-        assert_eq!(std::fs::read_to_string(&marker).unwrap().lines().count(), after_off, "nothing plays while off");
+        assert_eq!(
+            std::fs::read_to_string(&marker).unwrap().lines().count(),
+            after_off,
+            "nothing plays while off"
+        );
         let status = app.world().resource::<SoundStatus>().clone();
         assert_eq!((status.on, status.switched_on, status.player_errors), (false, 1, 0));
         assert!(app.world().resource::<SoundPlayer>().child.is_none());

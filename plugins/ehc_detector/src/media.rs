@@ -140,7 +140,14 @@ impl VideoFrames {
             });
         }
         let fps = capture.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
-        Ok(Self { capture, path: path.to_owned(), frame: Mat::default(), fps, resize_to: None, resized: Mat::default() })
+        Ok(Self {
+            capture,
+            path: path.to_owned(),
+            frame: Mat::default(),
+            fps,
+            resize_to: None,
+            resized: Mat::default(),
+        })
     }
 
     /// The next frame, or `None` at the end.

@@ -433,8 +433,10 @@ fn advance(
         }
     }
     // A critically low battery lands where the drone is, whatever it was doing.
-    let airborne_state =
-        !matches!(s, MissionState::Idle | MissionState::LinkLost | MissionState::Yielded | MissionState::Land);
+    let airborne_state = !matches!(
+        s,
+        MissionState::Idle | MissionState::LinkLost | MissionState::Yielded | MissionState::Land
+    );
     if airborne_state && vs.battery.remaining < f.battery_critical {
         sortie.failsafes.push("land_critical_battery".into());
         sortie.land_at = Some(vs.position_m.truncate());
