@@ -48,3 +48,25 @@ fn mavlink_defaults_in_the_file_are_the_crates() {
     let cfg = load(&default_config_path(), None).unwrap();
     assert_eq!(cfg.mavlink, ehc_mavlink::MavlinkConfig::default());
 }
+
+#[test]
+fn camera_and_sound_defaults_in_the_file_are_the_crates() {
+    let cfg = load(&default_config_path(), None).unwrap();
+    assert_eq!(cfg.camera, ehc_camera::CameraConfig::default());
+    assert_eq!(cfg.sound, ehc::hardware::sound::SoundConfig::default());
+}
+
+#[test]
+fn the_jetson_configuration_is_a_hardware_one() {
+    let cfg = load(&default_config_path(), Some(&project_root().join("configs/jetson.toml")))
+        .unwrap_or_else(|e| panic!("{e}"));
+    ehc::hardware::check_config(&cfg).unwrap();
+    assert_eq!(cfg.core.clock, ehc_core::prelude::ClockMode::WallClock);
+    assert!(matches!(cfg.mavlink.parsed_connection().unwrap(), ehc_mavlink::Connection::Serial { .. }));
+    assert!(
+        matches!(cfg.camera.parsed_source().unwrap(), ehc_camera::CameraSource::Pipeline(p) if p.contains("nvarguscamerasrc"))
+    );
+    assert_eq!(cfg.detector.execution_provider, ehc_detector::ExecutionProvider::Cuda);
+    assert!(cfg.sound.player.iter().any(|a| a == "{wav}"));
+    assert!(cfg.tag_radio.serial.path.starts_with("/dev/serial/by-id/"));
+}
