@@ -57,9 +57,25 @@ fn pty() -> (File, String, OwnedFd) {
     (File::from(pair.master), path.to_string_lossy().into_owned(), pair.slave)
 }
 
-/// Writes one sealed report from tag 1 at [`TAG_AT`] every second until `stop`.
-fn collar(mut master: File, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<u32> {
+/// Waits until ehc has opened the pty's slave end and made it raw (until then the line
+/// discipline would cook the bytes: CR to NL, echo).
+fn wait_until_raw(slave: &OwnedFd) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while Instant::now() < deadline {
+        let t = nix::sys::termios::tcgetattr(slave).expect("tcgetattr");
+        if !t.local_flags.contains(nix::sys::termios::LocalFlags::ICANON) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("ehc did not open the XBee's pty within 30 s");
+}
+
+/// Writes one sealed report from tag 1 at [`TAG_AT`] every second until `stop`, once ehc has
+/// opened the port.
+fn collar(mut master: File, slave: OwnedFd, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<u32> {
     std::thread::spawn(move || {
+        wait_until_raw(&slave);
         let key = TagKey::from_hex(TAG1_KEY).unwrap();
         let fix =
             EnuFrame::at_origin(&BASE).enu_to_geodetic(nalgebra::Vector3::new(TAG_AT[0], TAG_AT[1], 0.0));
@@ -209,7 +225,7 @@ min_altitude_m = 5.0
         .spawn()
         .expect("start mavlink_peer.py");
     let stop = Arc::new(AtomicBool::new(false));
-    let reporter = collar(master, stop.clone());
+    let reporter = collar(master, _slave.try_clone().unwrap(), stop.clone());
 
     let status = wait_with_timeout(&mut ehc, Duration::from_secs(170), "ehc run");
     stop.store(true, Ordering::Relaxed);
