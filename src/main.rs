@@ -354,6 +354,11 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Campaign { scenario, config, runs, seed, jobs, out } => {
             anyhow::ensure!(runs >= 1, "--runs must be at least 1");
+            // Hundreds of runs: each run's routine news (ground-base alerts) would bury the
+            // progress bar; warnings and errors still show (EHC_LOG overrides).
+            if std::env::var_os("EHC_LOG").is_none() {
+                log::set_max_level(log::LevelFilter::Warn);
+            }
             let base = config.unwrap_or_else(default_config_path);
             let scenario = scenario.unwrap_or_else(default_scenario_path);
             let cfg = load(&base, Some(&scenario))?;
