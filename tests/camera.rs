@@ -108,3 +108,44 @@ fn a_camera_rate_that_does_not_divide_the_step_rate_is_rejected() {
     let err = ehc::config::load(&ehc::config::default_config_path(), Some(&path)).unwrap_err().to_string();
     assert!(err.contains("sim.camera.frame_rate_hz") && err.contains("bad.toml"), "{err}");
 }
+
+#[test]
+fn the_gimbal_slews_to_the_pitch_asked_and_the_geometry_follows() {
+    use ehc_core::camera::CameraGeometry;
+    use ehc_core::messages::GimbalCommand;
+    let cfg = common::config_from("camera-gimbal", &small_camera_scenario());
+    assert_eq!(cfg.sim.camera.gimbal_pitch_deg, -60.0);
+    let mut sim = Simulation::from_app(sim_app(&cfg), &cfg);
+    let pitch = |sim: &Simulation| sim.app.world().resource::<CameraGeometry>().gimbal_pitch_deg;
+    let axis = |sim: &Simulation| {
+        let pose = sim.app.world().resource::<LatestCameraTruth>().pose.unwrap();
+        pose.rotation * bevy::math::Vec3::Z
+    };
+    sim.step();
+    let before = axis(&sim);
+    // 9 steps at 30 Hz = 0.3 s at 60°/s: 18° of the 30° asked.
+    for _ in 0..9 {
+        sim.app.world_mut().write_message(GimbalCommand { pitch_deg: -30.0 });
+        sim.step();
+    }
+    assert!((pitch(&sim) - -42.0).abs() < 0.01, "{}", pitch(&sim));
+    for _ in 0..30 {
+        sim.app.world_mut().write_message(GimbalCommand { pitch_deg: -30.0 });
+        sim.step();
+    }
+    assert!((pitch(&sim) - -30.0).abs() < 1e-4, "{}", pitch(&sim));
+    // The published frames' pose follows: the optical axis is 30° less steep (the body tilts a
+    // little as it flies, so within 2°).
+    let after = axis(&sim);
+    let steep = |v: bevy::math::Vec3| (-v.z / v.truncate().length()).atan().to_degrees();
+    assert!((steep(before) - steep(after) - 30.0).abs() < 2.0, "{} -> {}", steep(before), steep(after));
+    // Out of range and non-finite asks: clamped, ignored.
+    for _ in 0..60 {
+        sim.app.world_mut().write_message(GimbalCommand { pitch_deg: 40.0 });
+        sim.step();
+    }
+    assert_eq!(pitch(&sim), 0.0);
+    sim.app.world_mut().write_message(GimbalCommand { pitch_deg: f32::NAN });
+    sim.step();
+    assert_eq!(pitch(&sim), 0.0);
+}

@@ -33,6 +33,7 @@ pub(crate) fn register_messages(app: &mut App) {
         .add_message::<VelocityCommand>()
         .add_message::<SoundCommand>()
         .add_message::<CameraCommand>()
+        .add_message::<GimbalCommand>()
         .add_message::<FlightControllerEvent>()
         .add_message::<MissionEvent>()
         .add_message::<IntrusionEvent>()

@@ -59,6 +59,12 @@ pub struct HerdConfig {
     pub velocity_filter_s: f32,
     /// Horizontal distance from home at which the drone starts to land, metres.
     pub home_radius_m: f32,
+    /// Frame the herd with the gimbal while herding ([`crate::herd_mission::framing_pitch`]).
+    pub framing: bool,
+    /// Share of the framing correction taken per frame.
+    pub framing_gain: f32,
+    /// Pitches the framing may ask for, degrees [lowest, highest].
+    pub framing_pitch_range_deg: [f32; 2],
 }
 
 impl Default for HerdConfig {
@@ -84,6 +90,9 @@ impl Default for HerdConfig {
             feed_forward: 1.0,
             velocity_filter_s: 1.0,
             home_radius_m: 1.5,
+            framing: true,
+            framing_gain: 0.2,
+            framing_pitch_range_deg: [-75.0, -30.0],
         }
     }
 }
@@ -117,6 +126,13 @@ impl Validate for HerdConfig {
         v.range("feed_forward", self.feed_forward.into(), 0.0, 1.0);
         v.range("velocity_filter_s", self.velocity_filter_s.into(), 0.01, 60.0);
         v.range("home_radius_m", self.home_radius_m.into(), 0.1, 100.0);
+        v.range("framing_gain", self.framing_gain.into(), 0.0, 1.0);
+        let [lo, hi] = self.framing_pitch_range_deg;
+        v.range("framing_pitch_range_deg[0]", lo.into(), -90.0, 0.0);
+        v.range("framing_pitch_range_deg[1]", hi.into(), -90.0, 0.0);
+        if lo >= hi {
+            v.fail("framing_pitch_range_deg", "the lowest pitch must be below the highest");
+        }
         if self.match_radius_m > self.herd_radius_m {
             v.fail("match_radius_m", "must not exceed herd_radius_m");
         }

@@ -25,7 +25,10 @@
 //! * **Herd**: the target and every track within `herd_radius_m` of it are the herd; the visual
 //!   servo (`ehc_pid`) keeps their centroid centred at the stand-off range; a lateral term moves
 //!   the drone around the herd onto the protected area's side, the herd's estimated velocity is
-//!   fed forward, and the bee sound is on. Expelled when every tagged elephant of the herd is
+//!   fed forward, and the bee sound is on. The gimbal frames the herd ([`framing_pitch`]: the
+//!   herd's vertical extent centred in the frame), so members strung out ahead or behind stay in
+//!   view (a fleeing family is 25–30 m deep; the view sees ~30 m of ground); elsewhere it holds
+//!   the configured pitch. Expelled when every tagged elephant of the herd is
 //!   `expel_margin_m` beyond the boundary and moving away (tag fix while fresh; the visual
 //!   estimate once the collar sleeps: "tag stale → stay on the visual target"), and so is the
 //!   rearmost elephant the camera sees (collars are on matriarchs; the family trails behind).
@@ -53,6 +56,27 @@ use crate::waypoints::{MissionConfig, MissionSystems};
 
 /// COCO class id of an elephant.
 const ELEPHANT_CLASS: u16 = 21;
+
+/// The gimbal pitch (degrees) that frames a herd whose boxes are `boxes`, seen by `camera` at
+/// its current pitch: the herd's vertical extent (from the topmost box's top to the bottom-most
+/// box's bottom) is centred in the frame, so a member cut by the top or bottom edge is brought
+/// in and the ground on both sides of the herd stays in view. Tilting up by δ moves the image
+/// down by about `focal · tan δ`; `framing_gain` of the correction is taken per frame (the view
+/// and the tracks take a few frames to follow), and the result stays within
+/// `framing_pitch_range_deg`. `None` without boxes.
+///
+/// Tuned on 20-run campaigns (seeds 1-20): centring gave a median trajectory match of 74%;
+/// tilting up as far as the nearest member allows (to look ahead) 70%, because a nearest member
+/// that slips out of the bottom is then lost for good; a fixed pitch 52%.
+pub fn framing_pitch(boxes: &[PixelBox], camera: &CameraGeometry, h: &crate::HerdConfig) -> Option<f32> {
+    let top = boxes.iter().map(|b| b.y_min).reduce(f32::min)?;
+    let bottom = boxes.iter().map(|b| b.y_max).reduce(f32::max)?;
+    // The image shift (pixels, positive down) that centres the extent.
+    let shift_px = 0.5 * camera.height_px as f32 - 0.5 * (top + bottom);
+    let delta_deg = (h.framing_gain * shift_px / camera.focal_px).atan().to_degrees();
+    let [lo, hi] = h.framing_pitch_range_deg;
+    Some((camera.gimbal_pitch_deg + delta_deg).clamp(lo, hi))
+}
 
 /// Where the sortie is.
 #[derive(States, Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -181,6 +205,10 @@ pub struct Sortie {
     pub vehicle: Option<VehicleState>,
     /// Tags' estimates.
     pub tags: Vec<TagEstimate>,
+    /// The gimbal pitch the herd's framing asks for (`None`: the configured one), degrees.
+    pub gimbal_goal_deg: Option<f32>,
+    /// The camera's configured pitch (as first seen), degrees.
+    pub default_pitch_deg: Option<f32>,
 }
 
 impl Sortie {
@@ -365,6 +393,12 @@ fn advance(
     }
     let Some(vs) = sortie.vehicle else { return };
     let s = *state.get();
+    if sortie.default_pitch_deg.is_none() {
+        sortie.default_pitch_deg = camera.as_ref().map(|c| c.gimbal_pitch_deg);
+    }
+    if s != MissionState::Herd {
+        sortie.gimbal_goal_deg = None;
+    }
     let mut t = Transitions { next: &mut next, events: &mut events, now, from: s, done: false };
     let home = Vec2::from_array(world.home_m);
 
@@ -593,6 +627,17 @@ fn advance(
                         let herd: Vec<&(u64, Vec2)> =
                             points.iter().filter(|(_, p)| p.distance(centre) < h.herd_radius_m).collect();
                         sortie.herd_tracks = herd.iter().map(|x| x.0).collect();
+                        if h.framing {
+                            let boxes: Vec<PixelBox> = frame
+                                .tracks
+                                .iter()
+                                .filter(|t| sortie.herd_tracks.contains(&t.id) && ehc_pid::servo::is_current(t))
+                                .map(|t| t.bbox)
+                                .collect();
+                            if let Some(p) = framing_pitch(&boxes, cam, h) {
+                                sortie.gimbal_goal_deg = Some(p);
+                            }
+                        }
                         let rear =
                             herd.iter().map(|(_, p)| area.signed_distance(*p)).fold(f32::INFINITY, f32::min);
                         if rear.is_finite() {
@@ -711,6 +756,7 @@ fn command(
     mut velocity_out: MessageWriter<VelocityCommand>,
     mut sound_out: MessageWriter<SoundCommand>,
     mut camera_out: MessageWriter<CameraCommand>,
+    mut gimbal_out: MessageWriter<GimbalCommand>,
 ) {
     let c = &config.mission;
     let h = &c.herd;
@@ -728,6 +774,9 @@ fn command(
         _ => false,
     };
     camera_out.write(CameraCommand { on: camera_on });
+    if let Some(pitch_deg) = sortie.gimbal_goal_deg.or(sortie.default_pitch_deg) {
+        gimbal_out.write(GimbalCommand { pitch_deg });
+    }
     // The sound only from the protected area's side: from elsewhere it would push the herd the
     // wrong way.
     let on_side =
@@ -815,5 +864,42 @@ fn herd_command(
         right_m_s: servo.right_m_s + ff_right,
         up_m_s: up,
         yaw_rate_rad_s: servo.yaw_rate_rad_s,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn camera(pitch_deg: f32) -> CameraGeometry {
+        CameraGeometry { stabilised: true, ..CameraGeometry::new(1280, 720, 75.0, pitch_deg, 0.0) }
+    }
+
+    fn herd_box(y_min: f32, y_max: f32) -> PixelBox {
+        PixelBox { x_min: 600.0, y_min, x_max: 700.0, y_max }
+    }
+
+    #[test]
+    fn framing_centres_the_herd_vertically_a_share_at_a_time_within_its_range() {
+        let h = crate::HerdConfig { framing_gain: 1.0, ..Default::default() };
+        let c = camera(-53.0);
+        // Centred already: no change.
+        let centred = [herd_box(300.0, 360.0), herd_box(360.0, 420.0)];
+        assert!((framing_pitch(&centred, &c, &h).unwrap() - -53.0).abs() < 1e-4);
+        // A herd in the top half (one member cut by the top edge): tilt up by the angle that
+        // brings its extent's centre (y = 130) to the frame's (360): atan(230 / f).
+        let high = [herd_box(0.0, 120.0), herd_box(140.0, 260.0)];
+        let want = -53.0 + (230.0 / c.focal_px).atan().to_degrees();
+        assert!((framing_pitch(&high, &c, &h).unwrap() - want).abs() < 1e-3);
+        // In the bottom half: tilt down.
+        assert!(framing_pitch(&[herd_box(600.0, 719.0)], &c, &h).unwrap() < -53.0);
+        // A share of the correction per frame.
+        let half = crate::HerdConfig { framing_gain: 0.5, ..Default::default() };
+        let step = framing_pitch(&high, &c, &half).unwrap() + 53.0;
+        assert!((step - (115.0 / c.focal_px).atan().to_degrees()).abs() < 1e-3);
+        // Bounded.
+        let near_top = camera(-31.0);
+        assert_eq!(framing_pitch(&high, &near_top, &h).unwrap(), h.framing_pitch_range_deg[1]);
+        assert_eq!(framing_pitch(&[], &c, &h), None);
     }
 }

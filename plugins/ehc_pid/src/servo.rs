@@ -1,14 +1,17 @@
 //! The visual servo (the paper's Control): the tracked target's box becomes yaw-rate, lateral and
 //! forward velocity commands.
 //!
-//! Errors. The target is one track or a herd of them; its image point is the mean of the boxes'
-//! centres, its size the mean box area. Both are read through the camera's geometry and the
-//! drone's attitude, so the drone's own tilt while it accelerates is not mistaken for target
-//! motion:
-//! * **Δx → bearing** `β`: the horizontal angle from the nose to the ray through the target point
+//! Errors. The target is one track or a herd of them; its centre is the mean of the members'
+//! ground points (each box centre's ray met with the plane at `target_height_m`: the ground point
+//! of the boxes' mean pixel would fall metres short of a herd strung out in depth, the view
+//! compressing distance with depth), its size the mean box area. Both are read through the
+//! camera's geometry and the drone's attitude, so the drone's own tilt while it accelerates is
+//! not mistaken for target motion; the bearing and the range are those of that centre:
+//! * **Δx → bearing** `β`: the horizontal angle from the nose to the target's centre
 //!   (positive right). It drives the yaw rate and, as a lateral offset `R·sin β`, the roll loop.
-//! * **Δy → range**: the ray's depression angle `δ` gives the horizontal range to the target's
-//!   centre height `h_t`, `R_y = (z_cam − h_t) / tan δ`.
+//! * **Δy → range**: a box's ray's depression angle `δ` gives the horizontal range to the
+//!   target's centre height `h_t`, `R_y = (z_cam − h_t) / tan δ`; for a herd, the range to the
+//!   mean of its members' points.
 //! * **ΔA → range**: a target of apparent area `a` m² at slant range `s` covers `f²·a/s²` pixels,
 //!   so the box area gives `s_A = f·√(a / A)` and a horizontal range `R_A`.
 //!
@@ -33,8 +36,10 @@
 //! gains were then compared on 20-run campaigns of the default scenario by the mean distance
 //! from the ideal stand-off point: stiffer loops (forward 1.0, lateral 0.8, orbit 1.0 /s) gave
 //! 2.50 m against 2.45 m, more integral action (0.15 / 0.1) 3.13 m, so the defaults stayed; the
-//! error was dominated by what the camera saw of the herd, fixed by the gimbal's pitch
-//! (`configs/default.toml`).
+//! error was dominated by what the camera saw of the herd: the gimbal's pitch
+//! (`configs/default.toml`), the mean of ground points instead of pixels (20 runs, seeds 1-20:
+//! median trajectory match 42% → 52%), and the mission's framing of the herd with the gimbal
+//! (→ 73%; `ehc_mission::herd_mission::framing_pitch`).
 use bevy::prelude::*;
 use ehc_core::config::{Validate, Validator};
 use ehc_core::prelude::*;
@@ -185,10 +190,20 @@ impl VisualServo {
             return None;
         }
         let n = boxes.len() as f32;
-        let centre = boxes.iter().map(PixelBox::center).sum::<Vec2>() / n;
         let area = boxes.iter().map(PixelBox::area).sum::<f32>() / n;
         let c = &self.config;
-        let target = camera.intersect_height(centre, state.position_m, state.attitude, c.target_height_m)?;
+        // The target's centre is the mean of its members' ground points, each box centre put on
+        // the ground on its own. (The ground point of the boxes' mean pixel is not that: the view
+        // compresses distance with depth, so for a herd strung out 30 m deep it lands metres short
+        // of the herd's centre, toward the drone.)
+        let (sum, hits) = boxes
+            .iter()
+            .filter_map(|b| camera.intersect_height(b.center(), state.position_m, state.attitude, c.target_height_m))
+            .fold((Vec3::ZERO, 0.0f32), |(s, k), p| (s + p, k + 1.0));
+        if hits == 0.0 {
+            return None;
+        }
+        let target = sum / hits;
         let eye = camera.centre_world(state.position_m, state.attitude);
         let offset = (target - eye).truncate();
         let range_from_row = offset.length();
@@ -406,6 +421,15 @@ mod tests {
         let other = Vec3::new(-4.0, 25.0, 1.3);
         let e = servo.errors(&[box_of(&c, &cam, &v, target), box_of(&c, &cam, &v, other)], &cam, &v).unwrap();
         assert!(e.bearing_rad.abs() < 0.01 && (e.target_m.x).abs() < 0.1, "{e:?}");
+        // A herd strung out in depth (10 and 40 m ahead): the mean of its ground points (25 m),
+        // not the ground point of its boxes' mean pixel (which the view's perspective puts about
+        // 19 m ahead).
+        let (near, far) = (Vec3::new(0.0, 10.0, 1.3), Vec3::new(0.0, 40.0, 1.3));
+        let e = servo.errors(&[box_of(&c, &cam, &v, near), box_of(&c, &cam, &v, far)], &cam, &v).unwrap();
+        assert!((e.target_m.y - 25.0).abs() < 0.1, "{e:?}");
+        let mid_px = (box_of(&c, &cam, &v, near).center() + box_of(&c, &cam, &v, far).center()) * 0.5;
+        let pixel_mean = cam.intersect_height(mid_px, v.position_m, v.attitude, 1.3).unwrap();
+        assert!(pixel_mean.y < 21.0, "{pixel_mean:?}");
         // Nothing to see, or a ray that never comes down: no errors.
         assert!(servo.errors(&[], &cam, &v).is_none());
         let up = PixelBox { x_min: 600.0, y_min: 0.0, x_max: 680.0, y_max: 2.0 };

@@ -4,8 +4,9 @@
 //! `output = "truth"` it publishes the truth alone ([`crate::camera_truth`]), without rendering.
 //!
 //! It inserts the camera's `CameraGeometry` for the autonomy, follows `CameraCommand` (on until
-//! told otherwise; off: nothing is published) and stops for good at `[sim.faults]
-//! camera_lost_at_s`.
+//! told otherwise; off: nothing is published) and `GimbalCommand` (the gimbal slews toward the
+//! pitch asked at [`GIMBAL_SLEW_DEG_S`], within [`GIMBAL_PITCH_RANGE_DEG`]; the geometry follows),
+//! and stops for good at `[sim.faults] camera_lost_at_s`.
 use std::sync::Arc;
 
 use bevy::prelude::*;
@@ -18,6 +19,14 @@ use crate::drone::SimDrone;
 use crate::elephants::Elephant;
 use crate::render::{ElephantPose, GaitTracker, GtBox, Scene, SceneRenderer};
 use crate::{SimConfigRes, SimSystems};
+
+/// The gimbal's pitch rate, degrees per second: half the DJI Zenmuse H20's 120°/s maximum
+/// controllable speed (H20 specifications), for smooth footage.
+pub const GIMBAL_SLEW_DEG_S: f32 = 60.0;
+
+/// Pitches the gimbal can take, degrees (the H20 tilts −120° to +30°; below the nadir and above
+/// the horizon are of no use here).
+pub const GIMBAL_PITCH_RANGE_DEG: [f32; 2] = [-90.0, 0.0];
 
 /// Adds the simulated camera. Needs [`crate::SimPlugin`] first; costs a render per frame, so
 /// `ehc sim` adds it only when `[sim.camera] enabled = true`.
@@ -52,6 +61,8 @@ pub struct SimCamera {
     steps_per_frame: u64,
     next_frame_id: u64,
     last_stamp_s: Option<f64>,
+    /// The pitch the autonomy asked for (`GimbalCommand`), degrees.
+    pitch_goal_deg: Option<f32>,
 }
 
 impl Plugin for SimCameraPlugin {
@@ -79,6 +90,7 @@ impl Plugin for SimCameraPlugin {
                 steps_per_frame,
                 next_frame_id: 0,
                 last_stamp_s: None,
+                pitch_goal_deg: None,
             })
             .init_resource::<LatestCameraTruth>()
             .add_systems(FixedUpdate, publish_camera_frame.in_set(SimSystems::PublishSensors));
@@ -98,9 +110,23 @@ fn publish_camera_frame(
     mut out: MessageWriter<CameraFrame>,
     mut truth_out: MessageWriter<ehc_core::messages::CameraTruth>,
     mut power: MessageReader<CameraCommand>,
+    mut gimbal: MessageReader<GimbalCommand>,
+    mut geometry: ResMut<CameraGeometry>,
 ) {
     if let Some(c) = power.read().last() {
         camera.powered = c.on;
+    }
+    if let Some(g) = gimbal.read().last().filter(|g| g.pitch_deg.is_finite()) {
+        camera.pitch_goal_deg = Some(g.pitch_deg.clamp(GIMBAL_PITCH_RANGE_DEG[0], GIMBAL_PITCH_RANGE_DEG[1]));
+    }
+    if let Some(goal) = camera.pitch_goal_deg {
+        let now = camera.config.gimbal_pitch_deg;
+        let most = GIMBAL_SLEW_DEG_S * step.dt_s as f32;
+        let pitch = now + (goal - now).clamp(-most, most);
+        if pitch != now {
+            camera.config.gimbal_pitch_deg = pitch;
+            geometry.gimbal_pitch_deg = pitch;
+        }
     }
     let failed = FaultsConfig::active(sim.0.faults.camera_lost_at_s, step.elapsed_s());
     if !step.index.is_multiple_of(camera.steps_per_frame) || !camera.powered || failed {

@@ -139,6 +139,16 @@ impl FlightControllerEventKind {
     }
 }
 
+/// Point the camera's gimbal: pitch of the optical axis below the body's horizon, degrees
+/// (−90 = nadir). `Control`; the backend slews toward it at its gimbal's rate and keeps the
+/// `CameraGeometry` resource current. A backend without a steerable gimbal ignores it (the
+/// geometry then keeps its pitch, which is what the autonomy reads).
+#[derive(Message, Debug, Clone, Copy, PartialEq)]
+pub struct GimbalCommand {
+    /// Wanted pitch, degrees.
+    pub pitch_deg: f32,
+}
+
 /// The flight controller's own news, typed, for the mission to react to (`Sense`; also logged
 /// as a `MissionEvent` with the same reason by the backend).
 #[derive(Message, Debug, Clone, PartialEq)]
