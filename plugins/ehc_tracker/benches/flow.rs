@@ -15,9 +15,10 @@
 //! Run: `cargo bench -p ehc_tracker --bench flow`. Prints figures; asserts nothing about time.
 //! `EHC_BENCH_BOXES=0,10` limits the rows; `EHC_BENCH_SET="lk_window_px=9;lk_max_level=2"`
 //! overrides `[tracker]` keys (tuning runs). `EHC_BENCH_COMPARE=1` times every row twice in the
-//! same run, first the previous code path (OpenCV's grey conversion copied into the pyramid,
-//! corners detected in every box every frame: `corner_redetect_interval_frames = 1`), then the
-//! current one, and prints their ratio.
+//! same run, first the previous code path (each box fitted by OpenCV's `estimateAffinePartial2D`,
+//! every point's derivative window computed on its own in both passes), then the current one,
+//! and prints their ratio. `EHC_BENCH_PREVIOUS_SET` overrides `[tracker]` keys of the previous
+//! path only (on top of `EHC_BENCH_SET`).
 #[path = "../tests/common/mod.rs"]
 mod common;
 
@@ -36,13 +37,18 @@ const FRAMES: usize = 8;
 const STEP: (f64, f64) = (1.7, -0.9);
 const BOX_PX: f32 = 80.0;
 
-/// The default configuration, with `EHC_BENCH_SET="key=value;key=value"` overrides (tuning runs).
-fn config() -> FlowConfig {
-    let Ok(set) = std::env::var("EHC_BENCH_SET") else { return FlowConfig::default() };
+/// The default configuration, with `EHC_BENCH_SET="key=value;key=value"` overrides (tuning runs)
+/// and, for the previous code path, `EHC_BENCH_PREVIOUS_SET` ones on top.
+fn config(previous: bool) -> FlowConfig {
     let mut table = toml::Table::try_from(FlowConfig::default()).unwrap();
-    for kv in set.split(';').filter(|s| !s.trim().is_empty()) {
-        let parsed: toml::Table = kv.parse().unwrap_or_else(|e| panic!("EHC_BENCH_SET `{kv}`: {e}"));
-        table.extend(parsed);
+    let vars =
+        if previous { &["EHC_BENCH_SET", "EHC_BENCH_PREVIOUS_SET"][..] } else { &["EHC_BENCH_SET"][..] };
+    for var in vars {
+        let Ok(set) = std::env::var(var) else { continue };
+        for kv in set.split(';').filter(|s| !s.trim().is_empty()) {
+            let parsed: toml::Table = kv.parse().unwrap_or_else(|e| panic!("{var} `{kv}`: {e}"));
+            table.extend(parsed);
+        }
     }
     table.try_into().unwrap()
 }
@@ -73,7 +79,7 @@ fn main() {
     let order: Vec<usize> = (0..FRAMES).chain((1..FRAMES - 1).rev()).collect();
 
     println!("flow step, 1280x720 RGB, 80x80 boxes, OpenCV on 1 thread, {} frames per row", 300);
-    println!("{:?}", config());
+    println!("{:?}", config(false));
     println!(
         "{:>6} {:>11} {:>11} {:>11} {:>12} {:>10} {:>12} {:>14}",
         "boxes",
@@ -116,10 +122,9 @@ fn main() {
         let mut old_p50 = None;
         for old in [true, false].into_iter().filter(|&old| compare || !old) {
             let mut tracker = if old {
-                let cfg = FlowConfig { corner_redetect_interval_frames: 1, ..config() };
-                FlowTracker::new(cfg).with_opencv_grey_conversion()
+                FlowTracker::new(config(true)).with_opencv_box_fit().with_separate_derivative_windows()
             } else {
-                FlowTracker::new(config())
+                FlowTracker::new(config(false))
             };
             if std::env::var("EHC_BENCH_FULL_DERIVATIVES").is_ok() {
                 // OpenCV's derivatives on every pixel of every level: the cost the default saves.

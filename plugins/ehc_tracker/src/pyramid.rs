@@ -192,7 +192,19 @@ impl FlowPyramid {
     /// pixels) from this pyramid with a `win`-pixel window: every level, the window around each
     /// point plus the one pixel bilinear interpolation adds. Non-finite points are skipped (LK
     /// rejects them without reading).
-    pub(crate) fn fill_derivatives(&mut self, points: &[Point2f], win: i32) -> opencv::Result<()> {
+    ///
+    /// With `share` the windows of consecutive points are merged into their bounding rectangle
+    /// while that rectangle has no more pixels than the windows computed one by one (a box's 16
+    /// corners lie in a 20×20 px patch of level 2, whose windows overlap: one rectangle there),
+    /// so no pixel costs more than before and overlaps are computed once; without it every
+    /// window is computed on its own (the previous path, for the benches). The values written
+    /// are the same either way: each pixel's derivative depends only on the image.
+    pub(crate) fn fill_derivatives(
+        &mut self,
+        points: &[Point2f],
+        win: i32,
+        share: bool,
+    ) -> opencv::Result<()> {
         if self.full_derivatives {
             return Ok(());
         }
@@ -204,7 +216,6 @@ impl FlowPyramid {
             ));
         }
         let half = (win - 1) as f32 * 0.5;
-        let (mut g0, mut g1, mut g2) = ([0u8; MAX_SPAN], [0u8; MAX_SPAN], [0u8; MAX_SPAN]);
         for level in 0..self.deriv_buffers.len() {
             let image = self.interleaved.get(2 * level)?;
             let (rows, cols) = (image.rows(), image.cols());
@@ -215,84 +226,147 @@ impl FlowPyramid {
             let border = self.border as isize;
             // SAFETY: the derivative buffer has `border` ≥ 3 pixels on every side of the image.
             let dst_origin = unsafe { deriv.data_mut().cast::<i16>().offset(border * dst_step + border * 2) };
+            let level_image = LevelImage { src, src_step, dst: dst_origin, dst_step, rows, cols };
             let scale = 1.0 / (1u32 << level) as f32;
+            // The rectangle being merged, and the pixels its windows would cost one by one.
+            let mut pending: Option<(Window, i64)> = None;
             for p in points {
                 let (x, y) = (p.x * scale - half, p.y * scale - half);
                 if !(x.is_finite() && y.is_finite()) || x.abs() > 1e6 || y.abs() > 1e6 {
                     continue;
                 }
                 let (ix, iy) = (x.floor() as i32, y.floor() as i32);
-                let (x0, x1) = (ix.max(0), (ix + win).min(cols - 1));
-                let (y0, y1) = (iy.max(0), (iy + win).min(rows - 1));
-                if x1 < x0 || y1 < y0 {
+                let w = Window {
+                    x0: ix.max(0),
+                    x1: (ix + win).min(cols - 1),
+                    y0: iy.max(0),
+                    y1: (iy + win).min(rows - 1),
+                };
+                if w.x1 < w.x0 || w.y1 < w.y0 {
                     continue;
                 }
-                // Columns c − 1 ..= c + 1 for c in x0..=x1, reflect-101 at the edges.
-                let n = (x1 - x0 + 3) as usize;
-                let col = |k: usize| -> isize {
-                    let c = x0 - 1 + k as i32;
-                    let c = if c < 0 {
-                        if cols > 1 { 1 } else { 0 }
-                    } else if c >= cols {
-                        if cols > 1 { cols - 2 } else { 0 }
-                    } else {
-                        c
-                    };
-                    c as isize
-                };
-                let (first, last) = (col(0), col(n - 1));
-                let contiguous = first == (x0 - 1) as isize && last == (x1 + 1) as isize;
-                for r in y0..=y1 {
-                    // Reflect-101 at the image's edges, as calcSharrDeriv.
-                    let above = if r > 0 {
-                        r - 1
-                    } else if rows > 1 {
-                        1
-                    } else {
-                        0
-                    };
-                    let below = if r < rows - 1 {
-                        r + 1
-                    } else if rows > 1 {
-                        rows - 2
-                    } else {
-                        0
-                    };
-                    // Vertical pass: t0 = 3·(above + below) + 10·row, t1 = below − above.
-                    // SAFETY: rows `above`, `r`, `below` lie in the image, and so do the columns
-                    // read (`col` reflects them into [0, cols)); `n ≤ MAX_SPAN` (checked in
-                    // `fill_derivatives`' caller contract: win ≤ MAX_SPAN − 3).
-                    unsafe {
-                        let (s0, s1, s2) = (
-                            src.offset(above as isize * src_step),
-                            src.offset(r as isize * src_step),
-                            src.offset(below as isize * src_step),
-                        );
-                        let d = std::slice::from_raw_parts_mut(
-                            dst_origin.offset(r as isize * dst_step + x0 as isize * 2),
-                            2 * (n - 2),
-                        );
-                        if contiguous {
-                            let o = first;
-                            scharr_row(
-                                std::slice::from_raw_parts(s0.offset(o), n),
-                                std::slice::from_raw_parts(s1.offset(o), n),
-                                std::slice::from_raw_parts(s2.offset(o), n),
-                                d,
-                            );
-                        } else {
-                            // At the image's left or right edge: gather the reflected columns.
-                            for k in 0..n {
-                                let c = col(k);
-                                (g0[k], g1[k], g2[k]) = (*s0.offset(c), *s1.offset(c), *s2.offset(c));
-                            }
-                            scharr_row(&g0[..n], &g1[..n], &g2[..n], d);
-                        }
+                if let Some((rect, cost)) = pending.as_mut() {
+                    let union = rect.union(&w);
+                    if share && union.area() <= *cost + w.area() {
+                        (*rect, *cost) = (union, *cost + w.area());
+                        continue;
                     }
+                    // SAFETY: `rect` lies in the level's image (windows are clipped to it).
+                    unsafe { level_image.fill(rect) };
                 }
+                pending = Some((w, w.area()));
+            }
+            if let Some((rect, _)) = pending {
+                // SAFETY: as above.
+                unsafe { level_image.fill(&rect) };
             }
         }
         Ok(())
+    }
+}
+
+/// Pixels `x0..=x1` × `y0..=y1` of a pyramid level (non-empty, inside the image).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Window {
+    x0: i32,
+    x1: i32,
+    y0: i32,
+    y1: i32,
+}
+
+impl Window {
+    fn area(&self) -> i64 {
+        i64::from(self.x1 - self.x0 + 1) * i64::from(self.y1 - self.y0 + 1)
+    }
+
+    fn union(&self, o: &Window) -> Window {
+        Window { x0: self.x0.min(o.x0), x1: self.x1.max(o.x1), y0: self.y0.min(o.y0), y1: self.y1.max(o.y1) }
+    }
+}
+
+/// One pyramid level's image (`rows`×`cols` bytes, `src_step` per row) and the interior of its
+/// derivative buffer (`dst`, `dst_step` `i16` per row, two per pixel, with a border around).
+struct LevelImage {
+    src: *const u8,
+    src_step: isize,
+    dst: *mut i16,
+    dst_step: isize,
+    rows: i32,
+    cols: i32,
+}
+
+impl LevelImage {
+    /// Write OpenCV's `calcSharrDeriv` values of every pixel of `w`.
+    ///
+    /// # Safety
+    /// `w` must lie inside the `rows`×`cols` image, and the pointers must be valid for it.
+    unsafe fn fill(&self, w: &Window) {
+        let (rows, cols) = (self.rows, self.cols);
+        // Output columns whose neighbours c − 1, c + 1 are both inside the image are read
+        // contiguously; the first and last column of the image reflect (reflect-101).
+        let (inner0, inner1) = (w.x0.max(1), w.x1.min(cols - 2));
+        let reflect_col = |c: i32| -> isize {
+            let c = if c < 0 {
+                if cols > 1 { 1 } else { 0 }
+            } else if c >= cols {
+                if cols > 1 { cols - 2 } else { 0 }
+            } else {
+                c
+            };
+            c as isize
+        };
+        for r in w.y0..=w.y1 {
+            // Reflect-101 at the image's edges, as calcSharrDeriv.
+            let above = if r > 0 {
+                r - 1
+            } else if rows > 1 {
+                1
+            } else {
+                0
+            };
+            let below = if r < rows - 1 {
+                r + 1
+            } else if rows > 1 {
+                rows - 2
+            } else {
+                0
+            };
+            // Vertical pass: t0 = 3·(above + below) + 10·row, t1 = below − above.
+            // SAFETY: rows `above`, `r`, `below` lie in the image, and so do the columns read
+            // (`inner0 - 1 ..= inner1 + 1` ⊂ [0, cols), `reflect_col` maps into [0, cols)); the
+            // outputs are pixels of `w`, inside the derivative buffer's interior.
+            unsafe {
+                let (s0, s1, s2) = (
+                    self.src.offset(above as isize * self.src_step),
+                    self.src.offset(r as isize * self.src_step),
+                    self.src.offset(below as isize * self.src_step),
+                );
+                let out = |c: i32, n: usize| {
+                    std::slice::from_raw_parts_mut(
+                        self.dst.offset(r as isize * self.dst_step + c as isize * 2),
+                        2 * n,
+                    )
+                };
+                if inner1 >= inner0 {
+                    let n = (inner1 - inner0 + 1) as usize;
+                    let o = (inner0 - 1) as isize;
+                    scharr_row(
+                        std::slice::from_raw_parts(s0.offset(o), n + 2),
+                        std::slice::from_raw_parts(s1.offset(o), n + 2),
+                        std::slice::from_raw_parts(s2.offset(o), n + 2),
+                        out(inner0, n),
+                    );
+                }
+                // The image's first and last columns, if `w` has them: gather the reflected ones.
+                let first = (w.x0 == 0).then_some(0);
+                let last = (w.x1 == cols - 1 && cols > 1).then_some(cols - 1);
+                for c in first.into_iter().chain(last) {
+                    let k = [reflect_col(c - 1), c as isize, reflect_col(c + 1)];
+                    let g = |s: *const u8| [*s.offset(k[0]), *s.offset(k[1]), *s.offset(k[2])];
+                    scharr_row(&g(s0), &g(s1), &g(s2), out(c, 1));
+                }
+            }
+        }
     }
 }
 

@@ -36,7 +36,7 @@ use opencv::core::{Mat, Point2f, Rect, Size, TermCriteria, TermCriteria_Type, Ve
 use opencv::video;
 
 use crate::background::{fit_homography, sample_grid};
-use crate::box_flow::{fit_box, sample_corners, sampling_region};
+use crate::box_flow::{BoxFit, fit_box_by, sample_corners, sampling_region};
 use crate::config::FlowConfig;
 use crate::image::GreyOrRgbImage;
 use crate::measurement::{FlowResult, SkipReason, SkippedBox};
@@ -60,6 +60,11 @@ pub struct FlowTracker {
     full_derivatives: bool,
     /// Reference mode: OpenCV's grey conversion into `grey_scratch`, copied into the pyramid.
     opencv_grey: bool,
+    /// Reference mode: every point's derivative window computed on its own in both passes, none
+    /// shared or reused from the last frame's backward pass (benches).
+    separate_windows: bool,
+    /// How boxes are fitted ([`BoxFit::OpenCvRansac`]: the reference).
+    box_fit: BoxFit,
     grey_scratch: Mat,
     scratch: Scratch,
     /// Per track id, the corners kept for the next call (in the previous frame's pixels).
@@ -89,6 +94,9 @@ struct KeptCorners {
 struct Scratch {
     corners: Vector<Point2f>,
     points: Vector<Point2f>,
+    /// The points whose derivative windows the previous frame's pyramid does not have yet (all
+    /// but kept corners).
+    fresh: Vec<Point2f>,
     forward: Vector<Point2f>,
     backward: Vector<Point2f>,
     status: Vector<u8>,
@@ -122,6 +130,8 @@ impl FlowTracker {
             pyramid: FlowPyramid::default(),
             full_derivatives: false,
             opencv_grey: false,
+            box_fit: BoxFit::default(),
+            separate_windows: false,
             grey_scratch: Mat::default(),
             scratch: Scratch::default(),
             kept: HashMap::new(),
@@ -146,6 +156,22 @@ impl FlowTracker {
     pub fn with_full_frame_derivatives(mut self) -> Self {
         self.full_derivatives = true;
         self.reset();
+        self
+    }
+
+    /// The same tracker, but with each box's similarity fitted by OpenCV's
+    /// `estimateAffinePartial2D` (RANSAC, then Levenberg-Marquardt) instead of the deterministic
+    /// consensus fit ([`crate::box_flow::fit_partial_affine`]): the previous path (tests, benches).
+    pub fn with_opencv_box_fit(mut self) -> Self {
+        self.box_fit = BoxFit::OpenCvRansac;
+        self
+    }
+
+    /// The same tracker, but with the derivatives of every point's Lucas-Kanade window computed
+    /// on its own before each pass, as before they were shared and reused (see
+    /// [`crate::pyramid`]): same results (tested), the cost it saves (benches).
+    pub fn with_separate_derivative_windows(mut self) -> Self {
+        self.separate_windows = true;
         self
     }
 
@@ -242,6 +268,7 @@ impl FlowTracker {
         let corner_image = self.prev_pyramid.image(corner_level as usize)?;
         let mut skipped = Vec::new();
         s.points.clear();
+        s.fresh.clear();
         s.jobs.clear();
         s.valid_boxes.clear();
 
@@ -265,6 +292,7 @@ impl FlowTracker {
                 match sample_corners(&corner_image, corner_level, roi, cfg, &mut s.corners) {
                     Ok(()) if s.corners.len() >= cfg.box_min_inliers as usize => {
                         s.points.extend(s.corners.iter());
+                        s.fresh.extend(s.corners.iter());
                         let detected = s.corners.len() as u32;
                         let points = start..s.points.len();
                         job = Some(Job { index, points, detected, age: 0, buffer: Vec::new() });
@@ -283,6 +311,7 @@ impl FlowTracker {
         let background_start = s.points.len();
         sample_grid(size, &s.valid_boxes, cfg, &mut s.points);
         let background_points = background_start..s.points.len();
+        s.fresh.extend_from_slice(&s.points.as_slice()[background_points.clone()]);
 
         if !s.points.is_empty() {
             let criteria = TermCriteria::new(
@@ -292,10 +321,16 @@ impl FlowTracker {
             )?;
             let win = Size::new(cfg.lk_window_px as i32, cfg.lk_window_px as i32);
             let level = cfg.lk_max_level as i32;
-            let lk = LucasKanade { win, level, criteria };
+            let share = !self.separate_windows;
+            let lk = LucasKanade { win, level, criteria, share };
+            // The previous frame's pyramid has the derivative windows of its kept corners
+            // already: the last call's backward pass filled them around the very points they
+            // were tracked to (and nothing has written to that pyramid since).
+            let fill = if share { &s.fresh[..] } else { s.points.as_slice() };
             lk.track(
                 &mut self.prev_pyramid,
                 &self.pyramid,
+                fill,
                 &s.points,
                 &mut s.forward,
                 &mut s.status,
@@ -304,6 +339,7 @@ impl FlowTracker {
             lk.track(
                 &mut self.pyramid,
                 &self.prev_pyramid,
+                s.forward.as_slice(),
                 &s.forward,
                 &mut s.backward,
                 &mut s.back_status,
@@ -326,7 +362,17 @@ impl FlowTracker {
                 &mut s.from,
                 &mut s.to,
             );
-            match fit_box(*track_id, bbox, &s.from, &s.to, sampled, size, cfg, &mut s.inliers) {
+            match fit_box_by(
+                self.box_fit,
+                *track_id,
+                bbox,
+                &s.from,
+                &s.to,
+                sampled,
+                size,
+                cfg,
+                &mut s.inliers,
+            ) {
                 Ok(m) => {
                     // Kept for the next call: the inliers, where they were tracked to.
                     job.buffer.clear();
@@ -444,20 +490,25 @@ struct LucasKanade {
     win: Size,
     level: i32,
     criteria: TermCriteria,
+    /// Derivative windows merged where that saves pixels ([`FlowPyramid::fill_derivatives`]).
+    share: bool,
 }
 
 impl LucasKanade {
-    /// Tracks `points` from `from` into `to`, first filling `from`'s derivatives where LK reads them.
+    /// Tracks `points` from `from` into `to`, first filling `from`'s derivatives where LK reads
+    /// them for the points of `fill` (the others' must be there already).
+    #[allow(clippy::too_many_arguments)]
     fn track(
         &self,
         from: &mut FlowPyramid,
         to: &FlowPyramid,
+        fill: &[Point2f],
         points: &Vector<Point2f>,
         moved: &mut Vector<Point2f>,
         status: &mut Vector<u8>,
         error: &mut Vector<f32>,
     ) -> opencv::Result<()> {
-        from.fill_derivatives(points.as_slice(), self.win.width)?;
+        from.fill_derivatives(fill, self.win.width, self.share)?;
         video::calc_optical_flow_pyr_lk(
             from.levels(),
             to.levels(),

@@ -306,14 +306,22 @@ fn derivatives_computed_only_where_lucas_kanade_reads_them_give_opencvs_results_
     for cfg in
         [FlowConfig::default(), FlowConfig { lk_window_px: 15, corner_level: 0, ..FlowConfig::default() }]
     {
+        // Windows shared and reused from the last frame (the default), and one by one.
         let mut patch = FlowTracker::new(cfg.clone());
+        let mut separate = FlowTracker::new(cfg.clone()).with_separate_derivative_windows();
         let mut full = FlowTracker::new(cfg).with_full_frame_derivatives();
         let mut measured = 0;
-        for v in &views {
+        // Forth and back, so that kept corners are tracked on over several frames.
+        for v in views.iter().chain(views.iter().rev()) {
             let (a, b) = (patch.track(&grey(v), &boxes), full.track(&grey(v), &boxes));
             assert_eq!(a, b);
+            assert_eq!(separate.track(&grey(v), &boxes), b);
             measured += a.measurements.len();
         }
+        // Kept corners were tracked on (their windows reused from the last backward pass).
+        let steps = (2 * views.len() - 1) * boxes.len();
+        assert!(patch.corner_detections() < steps as u64, "{} detections", patch.corner_detections());
+        println!("{} detections in {steps} box steps", patch.corner_detections());
         assert!(measured >= 6, "the scenes should measure boxes, measured {measured}");
     }
 }
@@ -342,7 +350,12 @@ fn the_tuned_defaults_recover_shift_and_similarity_within_a_tenth_of_a_pixel() {
     // untuned 0.081 px; 16 corners per 80×80 box (the default, 4 per 1000 px²) 0.094 px; 12
     // corners 0.105 px, which is why the default is not lower; 24 corners 0.078 px.
     let mut worst = Vec::new();
-    for (name, cfg) in [("defaults", FlowConfig::default()), ("untuned", untuned())] {
+    let variants = [
+        ("defaults", FlowConfig::default(), false),
+        ("untuned", untuned(), false),
+        ("defaults with OpenCV's RANSAC box fit", FlowConfig::default(), true),
+    ];
+    for (name, cfg, opencv_fit) in variants {
         let (mut box_err, mut bg_err) = (0.0f64, 0.0f64);
         for seed in 30..36u64 {
             let tex = texture(W as i32, H as i32, seed, 2.0);
@@ -354,6 +367,9 @@ fn the_tuned_defaults_recover_shift_and_similarity_within_a_tenth_of_a_pixel() {
             ] {
                 let (f0, f1) = (to_grey(&tex), to_grey(&warp(&tex, truth)));
                 let mut t = FlowTracker::new(cfg.clone());
+                if opencv_fit {
+                    t = t.with_opencv_box_fit();
+                }
                 t.track(&grey(&f0), &[(1, BOX)]);
                 let r = t.track(&grey(&f1), &[(1, BOX)]);
                 let m = r.measurement(1).expect("measured");
