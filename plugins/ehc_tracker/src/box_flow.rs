@@ -210,8 +210,10 @@ pub const MAX_HYPOTHESES: usize = 128;
 /// Each pair of points defines one similarity exactly; every pair is tried when there are at
 /// most 16 points (120 pairs), otherwise [`MAX_HYPOTHESES`] pairs spread evenly over all of
 /// them, which is the RANSAC hypothesis search (Fischler & Bolles 1981) made exhaustive instead
-/// of random. Each is scored by the MSAC cost `Σ min(r², t²)` (Torr & Zisserman 2000; ties:
-/// the first), and the winner is refitted by closed-form least squares on its inliers (the
+/// of random; it is skipped when the least-squares fit to all the (finite) points already has
+/// every one of them within the threshold (no set can have more inliers). Each hypothesis is
+/// scored by the MSAC cost `Σ min(r², t²)` (Torr & Zisserman 2000; ties: the first), and the
+/// winner is refitted by closed-form least squares on its inliers (the
 /// minimiser OpenCV's Levenberg-Marquardt refinement converges to), re-selecting inliers with
 /// the refitted model until the set no longer changes (at most 4 refits). `mask` (as long as
 /// `from`) receives the final model's inliers. `None` when fewer than two points are given, no
@@ -229,6 +231,27 @@ pub fn fit_partial_affine(
         return None;
     }
     let t2 = threshold_px * threshold_px;
+    let (from, to, mask) = (&from[..n], &to[..n], &mut mask[..n]);
+    // Least squares on every finite point first: when that fit already has all of them within
+    // the threshold, no set can have more inliers, and it is the answer (the common case: a
+    // rigid box whose points all passed the forward-backward check).
+    let mut finite = 0;
+    for ((p, q), m) in from.iter().zip(to).zip(mask.iter_mut()) {
+        *m = u8::from(p.x.is_finite() && p.y.is_finite() && q.x.is_finite() && q.y.is_finite());
+        finite += usize::from(*m);
+    }
+    if let Some(all) = least_squares_similarity(from, to, mask) {
+        let (count, _) = select_inliers(&all, from, to, t2, mask);
+        if count == finite {
+            return Some(all);
+        }
+    }
+    // Otherwise the consensus search, on the points as structure-of-arrays (vectorises).
+    let soa = |f: fn(&Point2f) -> f32, pts: &[Point2f]| -> Vec<f64> {
+        pts.iter().map(|p| f64::from(f(p))).collect()
+    };
+    let (xs, ys) = (soa(|p| p.x, from), soa(|p| p.y, from));
+    let (us, vs) = (soa(|p| p.x, to), soa(|p| p.y, to));
     let pairs = n * (n - 1) / 2;
     let wanted = pairs.min(MAX_HYPOTHESES);
     let (mut best, mut best_cost) = (None, f64::INFINITY);
@@ -241,7 +264,7 @@ pub fn fit_partial_affine(
                 taken += 1;
                 next = taken * pairs / wanted;
                 if let Some(m) = two_point_similarity(from[i], to[i], from[j], to[j]) {
-                    let cost = msac_cost(&m, &from[..n], &to[..n], t2, best_cost);
+                    let cost = msac_cost(&m, [&xs, &ys, &us, &vs], t2);
                     if cost < best_cost {
                         (best, best_cost) = (Some(m), cost);
                     }
@@ -254,14 +277,14 @@ pub fn fit_partial_affine(
         }
     }
     let mut model = best?;
-    let (mut count, _) = select_inliers(&model, &from[..n], &to[..n], t2, &mut mask[..n]);
+    let (mut count, _) = select_inliers(&model, from, to, t2, mask);
     for _ in 0..4 {
         if count < 2 {
             break;
         }
-        let Some(refit) = least_squares_similarity(&from[..n], &to[..n], &mask[..n]) else { break };
+        let Some(refit) = least_squares_similarity(from, to, mask) else { break };
         let changed;
-        (count, changed) = select_inliers(&refit, &from[..n], &to[..n], t2, &mut mask[..n]);
+        (count, changed) = select_inliers(&refit, from, to, t2, mask);
         model = refit;
         if !changed {
             break;
@@ -298,21 +321,28 @@ fn residual_sq(m: &[f64; 6], p: Point2f, q: Point2f) -> f64 {
     rx * rx + ry * ry
 }
 
-/// MSAC cost of `m`: `Σ min(r², t2)` (a NaN residual costs `t2`); stops early once it passes
-/// `bound` (the caller only needs to know that it is worse).
-fn msac_cost(m: &[f64; 6], from: &[Point2f], to: &[Point2f], t2: f64, bound: f64) -> f64 {
-    let mut cost = 0.0;
-    for (chunk_from, chunk_to) in from.chunks(8).zip(to.chunks(8)) {
-        for (&p, &q) in chunk_from.iter().zip(chunk_to) {
-            let r2 = residual_sq(m, p, q);
-            // `min` with a NaN `r2` gives `t2`.
-            cost += t2.min(r2);
+/// MSAC cost of `m` on the points `[x, y]` → `[u, v]`: `Σ min(r², t2)` (a NaN residual costs
+/// `t2`), summed in four lanes so that it vectorises.
+fn msac_cost(m: &[f64; 6], [xs, ys, us, vs]: [&[f64]; 4], t2: f64) -> f64 {
+    let n = xs.len().min(ys.len()).min(us.len()).min(vs.len());
+    // `min` with a NaN residual gives `t2`.
+    let cost = |k: usize| {
+        let rx = m[0] * xs[k] + m[1] * ys[k] + m[2] - us[k];
+        let ry = m[3] * xs[k] + m[4] * ys[k] + m[5] - vs[k];
+        t2.min(rx * rx + ry * ry)
+    };
+    let mut lanes = [0.0f64; 4];
+    let mut k = 0;
+    while k + 4 <= n {
+        for (l, lane) in lanes.iter_mut().enumerate() {
+            *lane += cost(k + l);
         }
-        if cost >= bound {
-            return cost;
-        }
+        k += 4;
     }
-    cost
+    for (l, k) in (k..n).enumerate() {
+        lanes[l] += cost(k);
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
 }
 
 /// Mark in `mask` the points `m` maps within `sqrt(t2)` of their match; returns how many, and

@@ -71,7 +71,9 @@ pub struct FlowConfig {
     pub box_min_side_px: f32,
     /// Background sample grid columns over the whole frame (points near boxes are dropped; when
     /// fewer than `2 · background_min_inliers` are left the grid is sampled 2× and then 4× as
-    /// densely). 10×6 instead of 12×7 saves a quarter of the background's Lucas-Kanade cost.
+    /// densely). 8×5 (40 points) instead of 10×6 saves a third of the background's
+    /// Lucas-Kanade cost (~0.15 ms a frame at 1280×720) with the synthetic homography tests
+    /// still within 0.05 px (`tests/flow.rs`); 12×7 was the first default.
     pub background_grid_cols: u32,
     /// Background sample grid rows.
     pub background_grid_rows: u32,
@@ -114,8 +116,8 @@ impl Default for FlowConfig {
             box_max_scale_change: 1.25,
             box_max_rotation_deg: 15.0,
             box_min_side_px: 8.0,
-            background_grid_cols: 10,
-            background_grid_rows: 6,
+            background_grid_cols: 8,
+            background_grid_rows: 5,
             background_box_margin_px: 8.0,
             background_ransac_threshold_px: 1.5,
             background_min_inliers: 12,

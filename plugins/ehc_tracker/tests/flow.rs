@@ -94,9 +94,11 @@ fn the_background_homography_recovers_a_camera_rotation_and_translation() {
     let f1 = to_grey(&view(&big, truth, 20, W as i32, H as i32));
     let r = track_pair(&f0, &f1, &[(1, pb(20.0, 20.0, 100.0, 100.0))]);
     let bg = r.background.expect("background measured");
-    assert!(bg.quality.inliers >= 50, "{:?}", bg.quality);
+    // The 8×5 grid less the 6 points near the box: 34, and nearly all of them inliers.
+    assert!(bg.quality.inliers >= 30, "{:?}", bg.quality);
     for p in [(40.0, 40.0), (280.0, 40.0), (280.0, 200.0), (40.0, 200.0), (160.0, 120.0)] {
         let err = dist(bg.map_point(p.0, p.1).unwrap(), map(&truth, p));
+        println!("{p:?} off by {err:.4} px");
         assert!(err < 0.1, "{p:?} off by {err} px; {bg:?}");
     }
     let h = r.homography().unwrap();
