@@ -29,7 +29,7 @@ pub struct FlowConfig {
     pub corner_level: u32,
     /// Corners are kept from frame to frame (KLT practice: Shi & Tomasi 1994 select features once
     /// and track them; OpenCV's `lk_track.py` sample detects new ones every 5 frames): a box's
-    /// forward-backward-surviving RANSAC inliers are tracked again next frame, and Shi-Tomasi is
+    /// forward-backward-surviving fit inliers are tracked again next frame, and Shi-Tomasi is
     /// re-run in the box only when fewer than this share of the corners its last detection found
     /// are left inside it (0..1; 1 re-detects as soon as one is lost).
     pub corner_redetect_fraction: f32,
@@ -57,9 +57,12 @@ pub struct FlowConfig {
     /// Forward-backward check: a point tracked to the new frame and back must land within this
     /// distance of where it started, pixels (Kalal et al. 2010, "Forward-Backward Error").
     pub fb_max_error_px: f32,
-    /// RANSAC inlier threshold of the per-box partial affine (estimateAffinePartial2D), pixels.
+    /// Inlier distance of the per-box partial affine, pixels: the consensus fit's
+    /// ([`crate::box_flow::fit_partial_affine`]; the threshold of RANSAC, Fischler & Bolles 1981,
+    /// and of MSAC's cost, Torr & Zisserman 2000), and `estimateAffinePartial2D`'s in the
+    /// reference path.
     pub box_ransac_threshold_px: f64,
-    /// Fewest RANSAC inliers for a box measurement; fewer and the box is skipped.
+    /// Fewest inliers for a box measurement; fewer and the box is skipped.
     pub box_min_inliers: u32,
     /// Smallest inlier share (inliers / points that passed the forward-backward check).
     pub box_min_inlier_ratio: f32,

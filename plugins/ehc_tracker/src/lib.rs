@@ -5,13 +5,15 @@
 //! Kalman filter can compensate it. Per track, Shi-Tomasi corners ("good features to track") are
 //! sampled inside its box at a fixed density, tracked into the new frame by pyramidal
 //! Lucas-Kanade, kept only if they pass the forward-backward check (Kalal et al. 2010), and fitted
-//! by a RANSAC similarity (rotation, uniform scale, translation) that moves the box. Points on a
+//! by a robust similarity (rotation, uniform scale, translation: a deterministic consensus over
+//! point pairs refitted by least squares, [`box_flow::fit_partial_affine`]) that moves the box. Points on a
 //! grid outside every box give the background homography (RANSAC), the camera-motion matrix. Each
 //! frame is converted to grey straight into its pyramid's bordered level 0 (bit-identical to
 //! OpenCV's `cvtColor`, tested); the pyramid is built once and reused by all tracks and by the
 //! next frame, and its
-//! Scharr derivatives are computed only in the windows Lucas-Kanade reads (bit-identical to
-//! OpenCV's full-frame ones, a test checks). The defaults were tuned for speed on the `stages`
+//! Scharr derivatives are computed only in the windows Lucas-Kanade reads, overlapping windows
+//! merged and a kept corner's reused from the last frame (bit-identical to OpenCV's full-frame
+//! ones, a test checks). The defaults were tuned for speed on the `stages`
 //! and `flow` benches within the synthetic accuracy tests' 0.1 px (see the README). A fit that
 //! is missing, poorly supported, singular or implausibly scaled or turned is *skipped* with its
 //! [`SkipReason`] and counted, never reported: a bad measurement cannot poison a track. The logic
@@ -52,7 +54,7 @@
 //!   `lk_max_iterations = 10`, `lk_epsilon_px = 0.03`; `fb_max_error_px = 1.0` (Kalal et al.);
 //! - box fit: `box_ransac_threshold_px = 1.0`, `box_min_inliers = 6`, `box_min_inlier_ratio = 0.5`,
 //!   `box_max_scale_change = 1.25`, `box_max_rotation_deg = 15.0`, `box_min_side_px = 8.0`;
-//! - background: `background_grid_cols = 10`, `background_grid_rows = 6`,
+//! - background: `background_grid_cols = 8`, `background_grid_rows = 5`,
 //!   `background_box_margin_px = 8.0`, `background_ransac_threshold_px = 1.5`,
 //!   `background_min_inliers = 12`, `background_min_inlier_ratio = 0.5`,
 //!   `background_max_scale_change = 1.25`.

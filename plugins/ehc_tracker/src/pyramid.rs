@@ -10,8 +10,10 @@
 //! `buildOpticalFlowPyramid` without derivatives, and [`FlowPyramid::fill_derivatives`] writes,
 //! for the points about to be tracked, exactly the values OpenCV's `calcSharrDeriv` would
 //! (3·10·3 Scharr smoothing, differences of neighbours, reflect-101 at the image's edges, zero
-//! outside it) into a buffer laid out like OpenCV's (a `win`-pixel border). A test checks that
-//! flow results are identical to OpenCV's full-derivative pyramid.
+//! outside it) into a buffer laid out like OpenCV's (a `win`-pixel border); consecutive points'
+//! windows are merged into one rectangle while that costs no more pixels (a box's corners at the
+//! coarse levels). A test checks that flow results are identical to OpenCV's full-derivative
+//! pyramid.
 use opencv::core::{
     BORDER_CONSTANT, BORDER_REFLECT_101, CV_8UC1, CV_16SC2, Mat, Point2f, Rect, Size, Vector,
 };

@@ -2,8 +2,10 @@
 //!
 //! Per frame: the grey image's Lucas-Kanade pyramid is built once and kept for the next frame;
 //! its Scharr derivatives are computed only in the windows Lucas-Kanade reads
-//! ([`crate::pyramid`]): around this frame's sample points before the forward pass (on the
-//! previous frame's pyramid) and around their tracked positions before the backward pass.
+//! ([`crate::pyramid`], overlapping windows merged where that saves pixels): around this frame's
+//! sample points before the forward pass (on the previous frame's pyramid; a kept corner's
+//! window is there already, filled around the very point by the last frame's backward pass) and
+//! around their tracked positions before the backward pass.
 //! Points are sampled in the *previous* frame (corners in each box, a grid in the background)
 //! and tracked by one batched pyramidal Lucas-Kanade call to this frame and one back
 //! (Bouguet's pyramidal LK as `calcOpticalFlowPyrLK`); a point is kept only if both directions
@@ -13,7 +15,7 @@
 //!
 //! A box's corners are kept from frame to frame, as KLT trackers do (Shi & Tomasi 1994 select
 //! features once and track them while they last; OpenCV's `lk_track.py` sample adds new ones
-//! every 5 frames): the points that passed the forward-backward check and were RANSAC inliers of
+//! every 5 frames): the points that passed the forward-backward check and were inliers of
 //! the box's fit are, at their tracked positions, the next frame's points for that track. The
 //! box is sampled again with Shi-Tomasi only when (see [`FlowConfig`]'s `corner_redetect_*`)
 //! fewer than `corner_redetect_fraction` of the corners its last detection found are left inside
