@@ -17,7 +17,7 @@
 //! overrides `[tracker]` keys (tuning runs). `EHC_BENCH_COMPARE=1` times every row twice in the
 //! same run, first the previous code path (each box fitted by OpenCV's `estimateAffinePartial2D`,
 //! every point's derivative window computed on its own in both passes, the 10×6 background
-//! grid), then the current one,
+//! grid, kept corners tracked on all levels without a prediction), then the current one,
 //! and prints their ratio. `EHC_BENCH_PREVIOUS_SET` overrides `[tracker]` keys of the previous
 //! path only (on top of `EHC_BENCH_SET`).
 #[path = "../tests/common/mod.rs"]
@@ -43,8 +43,9 @@ const BOX_PX: f32 = 80.0;
 fn config(previous: bool) -> FlowConfig {
     let mut table = toml::Table::try_from(FlowConfig::default()).unwrap();
     if previous {
-        // The background grid before it was made sparser.
-        table.extend("background_grid_cols = 10\nbackground_grid_rows = 6".parse::<toml::Table>().unwrap());
+        // The previous defaults: the 10×6 background grid, kept corners without a prediction.
+        let previous = "background_grid_cols = 10\nbackground_grid_rows = 6\nlk_predicted_max_level = 2";
+        table.extend(previous.parse::<toml::Table>().unwrap());
     }
     let vars =
         if previous { &["EHC_BENCH_SET", "EHC_BENCH_PREVIOUS_SET"][..] } else { &["EHC_BENCH_SET"][..] };

@@ -48,6 +48,13 @@ pub struct FlowConfig {
     /// motions up to about `(window/2)·(2³−1)` ≈ 28 px per frame with a 9 px window, and costs a
     /// quarter less per point than 3.
     pub lk_max_level: u32,
+    /// Pyramid levels above full resolution for a box's kept corners, which Lucas-Kanade starts
+    /// where the box's last motion, applied once more, puts them (`OPTFLOW_USE_INITIAL_FLOW`;
+    /// Bouguet 2000, the initial guess of the top level): what is left to find is the change of
+    /// motion, which 1 level (two) follows up to about 12 px per frame with a 9 px window. Kept
+    /// corners LK loses that way are tracked again from where they are on `lk_max_level` levels.
+    /// Equal to `lk_max_level`: no prediction.
+    pub lk_predicted_max_level: u32,
     /// Lucas-Kanade iterations per level (OpenCV's `lk_track` sample: 10; its default is 30, which
     /// the synthetic scenes never need).
     pub lk_max_iterations: u32,
@@ -110,6 +117,7 @@ impl Default for FlowConfig {
             corner_redetect_box_change: 0.1,
             lk_window_px: 9,
             lk_max_level: 2,
+            lk_predicted_max_level: 1,
             lk_max_iterations: 10,
             lk_epsilon_px: 0.03,
             fb_max_error_px: 1.0,
@@ -153,6 +161,12 @@ impl Validate for FlowConfig {
             v.fail("lk_window_px", format!("{} must be odd", self.lk_window_px));
         }
         v.range("lk_max_level", f64::from(self.lk_max_level), 0.0, 8.0);
+        v.range(
+            "lk_predicted_max_level",
+            f64::from(self.lk_predicted_max_level),
+            0.0,
+            f64::from(self.lk_max_level),
+        );
         v.range("lk_max_iterations", f64::from(self.lk_max_iterations), 1.0, 1000.0);
         v.above("lk_epsilon_px", self.lk_epsilon_px, 0.0);
         v.above("fb_max_error_px", f64::from(self.fb_max_error_px), 0.0);

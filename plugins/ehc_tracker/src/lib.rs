@@ -50,7 +50,7 @@
 //!   `corner_quality_level = 0.01`, `corner_min_distance_px = 4.0`, `corner_level = 1`;
 //! - corner reuse: `corner_redetect_fraction = 0.6`, `corner_redetect_interval_frames = 10`,
 //!   `corner_redetect_box_change = 0.1`;
-//! - Lucas-Kanade: `lk_window_px = 9`, `lk_max_level = 2`,
+//! - Lucas-Kanade: `lk_window_px = 9`, `lk_max_level = 2`, `lk_predicted_max_level = 1`,
 //!   `lk_max_iterations = 10`, `lk_epsilon_px = 0.03`; `fb_max_error_px = 1.0` (Kalal et al.);
 //! - box fit: `box_ransac_threshold_px = 1.0`, `box_min_inliers = 6`, `box_min_inlier_ratio = 0.5`,
 //!   `box_max_scale_change = 1.25`, `box_max_rotation_deg = 15.0`, `box_min_side_px = 8.0`;

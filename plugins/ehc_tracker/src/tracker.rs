@@ -22,8 +22,22 @@
 //! its sampling region (the box given, less its inset: points that left it are dropped), when its
 //! corners are `corner_redetect_interval_frames` old, when the box given differs from the one flow
 //! moved it to by more than `corner_redetect_box_change` of its side (a detection re-initialised
-//! it), or when it has no kept corners (new track, skipped fit, previous frame missing). The kept
-//! corners live in the tracker keyed by track id, only for the tracks of the last call that were
+//! it), or when it has no kept corners (new track, skipped fit, previous frame missing).
+//!
+//! Kept corners are tracked forward from a prediction: where the similarity their box was moved
+//! by last frame, applied once more, puts them (constant motion in the image), given to
+//! Lucas-Kanade as the initial flow (`OPTFLOW_USE_INITIAL_FLOW`) on `lk_predicted_max_level`
+//! levels instead of `lk_max_level`: only the change of motion is left to find, and with a good
+//! start each level converges in fewer iterations (a kept corner that Lucas-Kanade loses that way
+//! is tracked again at once, from where it is on all levels). A box left that way with too few
+//! points passing the forward-backward check for a fit (fewer than `box_min_inliers`, or than
+//! `box_min_inlier_ratio` of its points: the motion changed by more than the fewer levels
+//! follow, a jerk) has all its points tracked again, forward and back, on all levels without the
+//! prediction, as every other point is ([`FlowTracker::prediction_misses`] counts these). The
+//! backward pass never uses a prediction, so the forward-backward check stays independent of
+//! it.
+//!
+//! The kept corners live in the tracker keyed by track id, only for the tracks of the last call that were
 //! measured: a track that is not given again, or not measured, loses them; any frame that
 //! breaks the sequence (invalid, another size, [`FlowTracker::reset`]) drops them all.
 //!
@@ -41,7 +55,7 @@ use crate::background::{fit_homography, sample_grid};
 use crate::box_flow::{BoxFit, fit_box_by, sample_corners, sampling_region};
 use crate::config::FlowConfig;
 use crate::image::GreyOrRgbImage;
-use crate::measurement::{FlowResult, SkipReason, SkippedBox};
+use crate::measurement::{FlowResult, SkipReason, SkippedBox, map_affine};
 use crate::pyramid::FlowPyramid;
 
 /// Lucas-Kanade's minimum spatial-gradient eigenvalue (OpenCV's default, 1e-4): points on
@@ -75,6 +89,8 @@ pub struct FlowTracker {
     kept_before: HashMap<u64, KeptCorners>,
     /// Shi-Tomasi detections run in boxes since the tracker was made.
     corner_detections: u64,
+    /// Boxes whose kept corners were tracked again without their prediction.
+    prediction_misses: u64,
     last_error: Option<String>,
 }
 
@@ -85,6 +101,9 @@ struct KeptCorners {
     points: Vec<Point2f>,
     /// The box flow moved the track to in that frame (a box given far from it was re-initialised).
     expected: PixelBox,
+    /// The similarity the box's fit moved them by (previous → that frame): applied again, where
+    /// they are predicted to be in the next one.
+    motion: [f64; 6],
     /// How many corners the detection they come from found.
     detected: u32,
     /// Frames tracked since that detection.
@@ -99,6 +118,16 @@ struct Scratch {
     /// The points whose derivative windows the previous frame's pyramid does not have yet (all
     /// but kept corners).
     fresh: Vec<Point2f>,
+    /// Kept corners tracked from a prediction: their indices in `points`, the points, the
+    /// predictions (then where they were tracked to), the status.
+    predicted_index: Vec<usize>,
+    predicted_from: Vector<Point2f>,
+    predicted_to: Vector<Point2f>,
+    predicted_status: Vector<u8>,
+    /// The points tracked without a prediction: their indices in `points`, the points.
+    unpredicted_index: Vec<usize>,
+    unpredicted: Vector<Point2f>,
+    retry_back_status: Vector<u8>,
     forward: Vector<Point2f>,
     backward: Vector<Point2f>,
     status: Vector<u8>,
@@ -120,6 +149,8 @@ struct Job {
     age: u32,
     /// The kept corners' buffer, reused for the next call's (empty for a new detection).
     buffer: Vec<Point2f>,
+    /// Whether the points are kept corners (tracked from a prediction when that is on).
+    kept: bool,
 }
 
 impl FlowTracker {
@@ -139,6 +170,7 @@ impl FlowTracker {
             kept: HashMap::new(),
             kept_before: HashMap::new(),
             corner_detections: 0,
+            prediction_misses: 0,
             last_error: None,
         }
     }
@@ -215,6 +247,13 @@ impl FlowTracker {
         self.corner_detections
     }
 
+    /// How many times a box's kept corners, tracked from their prediction on
+    /// `lk_predicted_max_level` levels, left too few for a fit and were tracked again on all
+    /// levels without it (see [`FlowConfig::lk_predicted_max_level`]), since the tracker was made.
+    pub fn prediction_misses(&self) -> u64 {
+        self.prediction_misses
+    }
+
     /// Track `boxes` (track id, box in the previous frame's pixels) from the previous frame into
     /// `frame`, and measure the camera's motion between them. Never panics: whatever cannot be
     /// measured is skipped with its reason.
@@ -271,6 +310,9 @@ impl FlowTracker {
         let mut skipped = Vec::new();
         s.points.clear();
         s.fresh.clear();
+        s.predicted_index.clear();
+        s.predicted_from.clear();
+        s.predicted_to.clear();
         s.jobs.clear();
         s.valid_boxes.clear();
 
@@ -286,8 +328,17 @@ impl FlowTracker {
                 let start = s.points.len();
                 if let Some(k) = kept.and_then(|k| reusable(k, bbox, roi, cfg)) {
                     s.points.extend(k.points.iter().copied());
+                    for (i, &p) in (start..).zip(&k.points) {
+                        let (x, y) = map_affine(&k.motion, f64::from(p.x), f64::from(p.y));
+                        let guess = Point2f::new(x as f32, y as f32);
+                        let finite = guess.x.is_finite() && guess.y.is_finite();
+                        s.predicted_index.push(i);
+                        s.predicted_from.push(p);
+                        s.predicted_to.push(if finite { guess } else { p });
+                    }
                     let (detected, age) = (k.detected, k.age);
-                    job = Some(Job { index, points: start..s.points.len(), detected, age, buffer: k.points });
+                    let points = start..s.points.len();
+                    job = Some(Job { index, points, detected, age, buffer: k.points, kept: true });
                     return Ok(());
                 }
                 self.corner_detections += 1;
@@ -297,7 +348,7 @@ impl FlowTracker {
                         s.fresh.extend(s.corners.iter());
                         let detected = s.corners.len() as u32;
                         let points = start..s.points.len();
-                        job = Some(Job { index, points, detected, age: 0, buffer: Vec::new() });
+                        job = Some(Job { index, points, detected, age: 0, buffer: Vec::new(), kept: false });
                         Ok(())
                     }
                     Ok(()) => Err(SkipReason::TooFewPoints),
@@ -329,15 +380,70 @@ impl FlowTracker {
             // already: the last call's backward pass filled them around the very points they
             // were tracked to (and nothing has written to that pyramid since).
             let fill = if share { &s.fresh[..] } else { s.points.as_slice() };
-            lk.track(
-                &mut self.prev_pyramid,
-                &self.pyramid,
-                fill,
-                &s.points,
-                &mut s.forward,
-                &mut s.status,
-                &mut s.error,
-            )?;
+            let predicted_level = cfg.lk_predicted_max_level.min(cfg.lk_max_level) as i32;
+            let predict = predicted_level < level && !s.predicted_index.is_empty();
+            if !predict {
+                lk.track(
+                    &mut self.prev_pyramid,
+                    &self.pyramid,
+                    fill,
+                    &s.points,
+                    &mut s.forward,
+                    &mut s.status,
+                    &mut s.error,
+                )?;
+            } else {
+                // Kept corners from their predicted places, on fewer levels; the other points
+                // (and kept corners LK lost that way) from where they are, on all levels.
+                self.prev_pyramid.fill_derivatives(fill, win.width, share)?;
+                let predicted = LucasKanade { level: predicted_level, ..lk };
+                predicted.track_from_guess(
+                    &self.prev_pyramid,
+                    &self.pyramid,
+                    &s.predicted_from,
+                    &mut s.predicted_to,
+                    &mut s.predicted_status,
+                    &mut s.error,
+                )?;
+                s.forward.clear();
+                s.status.clear();
+                for p in s.points.iter() {
+                    s.forward.push(p);
+                    s.status.push(0);
+                }
+                let (forward, status) = (s.forward.as_mut_slice(), s.status.as_mut_slice());
+                let (to, st) = (s.predicted_to.as_slice(), s.predicted_status.as_slice());
+                for ((&i, &q), &ok) in s.predicted_index.iter().zip(to).zip(st) {
+                    (forward[i], status[i]) = (q, ok);
+                }
+                // Every point not tracked yet, in order: fresh ones and lost kept ones.
+                s.unpredicted_index.clear();
+                s.unpredicted.clear();
+                let points = s.points.as_slice();
+                for (i, &ok) in status.iter().enumerate() {
+                    if ok == 0 {
+                        s.unpredicted_index.push(i);
+                        s.unpredicted.push(points[i]);
+                    }
+                }
+                if !s.unpredicted.is_empty() {
+                    // Their windows are filled: fresh points above, kept ones last frame.
+                    lk.track(
+                        &mut self.prev_pyramid,
+                        &self.pyramid,
+                        &[],
+                        &s.unpredicted,
+                        &mut s.predicted_to,
+                        &mut s.predicted_status,
+                        &mut s.error,
+                    )?;
+                    let (forward, status) = (s.forward.as_mut_slice(), s.status.as_mut_slice());
+                    let (to, st) = (s.predicted_to.as_slice(), s.predicted_status.as_slice());
+                    for ((&i, &q), &ok) in s.unpredicted_index.iter().zip(to).zip(st) {
+                        (forward[i], status[i]) = (q, ok);
+                    }
+                }
+            }
             lk.track(
                 &mut self.pyramid,
                 &self.prev_pyramid,
@@ -347,6 +453,65 @@ impl FlowTracker {
                 &mut s.back_status,
                 &mut s.error,
             )?;
+            if predict {
+                // A box whose kept corners the prediction left too few for a fit (the motion
+                // changed by more than the fewer levels follow: a jerk) has them tracked again,
+                // forward and back, from where they are on all levels, as without a prediction.
+                s.unpredicted_index.clear();
+                s.unpredicted.clear();
+                for job in s.jobs.iter().filter(|j| j.kept) {
+                    select_tracked(
+                        &s.points,
+                        &s.forward,
+                        &s.backward,
+                        [&s.status, &s.back_status],
+                        job.points.clone(),
+                        size,
+                        cfg.fb_max_error_px,
+                        &mut s.from,
+                        &mut s.to,
+                    );
+                    let (passed, n) = (s.from.len(), job.points.len());
+                    if passed < cfg.box_min_inliers as usize
+                        || (passed as f32) < cfg.box_min_inlier_ratio * n as f32
+                    {
+                        self.prediction_misses += 1;
+                        for i in job.points.clone() {
+                            s.unpredicted_index.push(i);
+                            s.unpredicted.push(s.points.as_slice()[i]);
+                        }
+                    }
+                }
+                if !s.unpredicted.is_empty() {
+                    // Their windows in the previous frame are there (kept corners).
+                    lk.track(
+                        &mut self.prev_pyramid,
+                        &self.pyramid,
+                        &[],
+                        &s.unpredicted,
+                        &mut s.predicted_to,
+                        &mut s.predicted_status,
+                        &mut s.error,
+                    )?;
+                    lk.track(
+                        &mut self.pyramid,
+                        &self.prev_pyramid,
+                        s.predicted_to.as_slice(),
+                        &s.predicted_to,
+                        &mut s.predicted_from,
+                        &mut s.retry_back_status,
+                        &mut s.error,
+                    )?;
+                    let (forward, status) = (s.forward.as_mut_slice(), s.status.as_mut_slice());
+                    let (backward, back_status) = (s.backward.as_mut_slice(), s.back_status.as_mut_slice());
+                    let (to, st) = (s.predicted_to.as_slice(), s.predicted_status.as_slice());
+                    let (back, back_st) = (s.predicted_from.as_slice(), s.retry_back_status.as_slice());
+                    for (k, &i) in s.unpredicted_index.iter().enumerate() {
+                        (forward[i], status[i]) = (to[k], st[k]);
+                        (backward[i], back_status[i]) = (back[k], back_st[k]);
+                    }
+                }
+            }
         }
 
         let mut measurements = Vec::with_capacity(s.jobs.len());
@@ -383,6 +548,7 @@ impl FlowTracker {
                     let kept = KeptCorners {
                         points: job.buffer,
                         expected: m.bbox,
+                        motion: m.affine,
                         detected: job.detected,
                         age: job.age + 1,
                     };
@@ -488,6 +654,7 @@ fn reinitialised(given: &PixelBox, expected: &PixelBox, cfg: &FlowConfig) -> boo
 }
 
 /// One pyramidal Lucas-Kanade pass with the tracker's settings.
+#[derive(Clone, Copy)]
 struct LucasKanade {
     win: Size,
     level: i32,
@@ -522,6 +689,32 @@ impl LucasKanade {
             self.level,
             self.criteria,
             0,
+            LK_MIN_EIGEN_THRESHOLD,
+        )
+    }
+
+    /// Tracks `points` from `from` into `to` starting from `moved`'s guesses (overwritten with
+    /// the result); `from`'s derivatives must be filled already.
+    fn track_from_guess(
+        &self,
+        from: &FlowPyramid,
+        to: &FlowPyramid,
+        points: &Vector<Point2f>,
+        moved: &mut Vector<Point2f>,
+        status: &mut Vector<u8>,
+        error: &mut Vector<f32>,
+    ) -> opencv::Result<()> {
+        video::calc_optical_flow_pyr_lk(
+            from.levels(),
+            to.levels(),
+            points,
+            moved,
+            status,
+            error,
+            self.win,
+            self.level,
+            self.criteria,
+            video::OPTFLOW_USE_INITIAL_FLOW,
             LK_MIN_EIGEN_THRESHOLD,
         )
     }

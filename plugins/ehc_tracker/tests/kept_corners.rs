@@ -174,3 +174,37 @@ fn kept_corners_are_dropped_with_their_track_and_on_a_break_in_the_frames() {
     t.track(&grey(&f[2]), &many[..5]);
     assert!(t.tracks_with_kept_corners() <= 5);
 }
+
+#[test]
+fn kept_corners_follow_a_sudden_change_of_motion() {
+    // Kept corners start where the box's last motion would put them; the motion then changes
+    // abruptly (a camera jerk): reversed, stopped, and a 10 px jump the other way (about what the
+    // background, tracked without a prediction, still follows on this fine texture), which the
+    // fewer levels from the prediction cannot follow: those corners are tracked again on all.
+    let big = texture(W + 120, H + 120, 45, 2.0);
+    let at = |x: f64, y: f64| to_grey(&view(&big, [1.0, 0.0, x, 0.0, 1.0, y], 60, W, H));
+    for (jump, missed) in [((-1.5, 0.75), 0), ((0.0, 0.0), 0), ((-8.0, 6.0), 1)] {
+        let mut t = FlowTracker::new(FlowConfig::default());
+        let mut pos = (0.0, 0.0);
+        let mut bbox = BOX;
+        t.track(&grey(&at(pos.0, pos.1)), &[]);
+        for (k, step) in [STEP, STEP, STEP, (jump.0 as f32, jump.1 as f32)].into_iter().enumerate() {
+            pos = (pos.0 + f64::from(step.0), pos.1 + f64::from(step.1));
+            let r = t.track(&grey(&at(pos.0, pos.1)), &[(7, bbox)]);
+            let want = PixelBox {
+                x_min: bbox.x_min + step.0,
+                y_min: bbox.y_min + step.1,
+                x_max: bbox.x_max + step.0,
+                y_max: bbox.y_max + step.1,
+            };
+            let m = r.measurement(7).unwrap_or_else(|| panic!("jump {jump:?}, step {k}: {r:?}"));
+            assert!(r.background.is_ok(), "jump {jump:?}, step {k}: {r:?}");
+            let err = (m.bbox.x_min - want.x_min).hypot(m.bbox.y_min - want.y_min);
+            assert!(err < 0.1, "jump {jump:?}, step {k}: off by {err} px");
+            bbox = want;
+        }
+        assert_eq!(t.corner_detections(), 1, "jump {jump:?}: the corners were kept throughout");
+        println!("jump {jump:?}: {} prediction misses", t.prediction_misses());
+        assert_eq!(t.prediction_misses(), missed, "jump {jump:?}");
+    }
+}
