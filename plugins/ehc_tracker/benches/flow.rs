@@ -43,9 +43,8 @@ const BOX_PX: f32 = 80.0;
 fn config(previous: bool) -> FlowConfig {
     let mut table = toml::Table::try_from(FlowConfig::default()).unwrap();
     if previous {
-        // The previous defaults: the 10×6 background grid, kept corners without a prediction.
-        let previous = "background_grid_cols = 10\nbackground_grid_rows = 6\nlk_predicted_max_level = 2";
-        table.extend(previous.parse::<toml::Table>().unwrap());
+        // The previous defaults: the 10×6 background grid (and, below, no prediction).
+        table.extend("background_grid_cols = 10\nbackground_grid_rows = 6".parse::<toml::Table>().unwrap());
     }
     let vars =
         if previous { &["EHC_BENCH_SET", "EHC_BENCH_PREVIOUS_SET"][..] } else { &["EHC_BENCH_SET"][..] };
@@ -56,7 +55,14 @@ fn config(previous: bool) -> FlowConfig {
             table.extend(parsed);
         }
     }
-    table.try_into().unwrap()
+    let mut cfg: FlowConfig = table.try_into().unwrap();
+    let previous_sets_it =
+        std::env::var("EHC_BENCH_PREVIOUS_SET").is_ok_and(|v| v.contains("lk_predicted_max_level"));
+    if previous && !previous_sets_it {
+        // Kept corners tracked on all levels without a prediction, as before.
+        cfg.lk_predicted_max_level = cfg.lk_max_level;
+    }
+    cfg
 }
 
 /// This thread's CPU time, seconds.
