@@ -29,7 +29,7 @@ pub struct FlowConfig {
     pub corner_level: u32,
     /// Corners are kept from frame to frame (KLT practice: Shi & Tomasi 1994 select features once
     /// and track them; OpenCV's `lk_track.py` sample detects new ones every 5 frames): a box's
-    /// forward-backward-surviving RANSAC inliers are tracked again next frame, and Shi-Tomasi is
+    /// forward-backward-surviving fit inliers are tracked again next frame, and Shi-Tomasi is
     /// re-run in the box only when fewer than this share of the corners its last detection found
     /// are left inside it (0..1; 1 re-detects as soon as one is lost).
     pub corner_redetect_fraction: f32,
@@ -48,6 +48,13 @@ pub struct FlowConfig {
     /// motions up to about `(window/2)·(2³−1)` ≈ 28 px per frame with a 9 px window, and costs a
     /// quarter less per point than 3.
     pub lk_max_level: u32,
+    /// Pyramid levels above full resolution for a box's kept corners, which Lucas-Kanade starts
+    /// where the box's last motion, applied once more, puts them (`OPTFLOW_USE_INITIAL_FLOW`;
+    /// Bouguet 2000, the initial guess of the top level): what is left to find is the change of
+    /// motion, which 1 level (two) follows up to about 12 px per frame with a 9 px window. Kept
+    /// corners LK loses that way are tracked again from where they are on `lk_max_level` levels.
+    /// Equal to `lk_max_level`: no prediction.
+    pub lk_predicted_max_level: u32,
     /// Lucas-Kanade iterations per level (OpenCV's `lk_track` sample: 10; its default is 30, which
     /// the synthetic scenes never need).
     pub lk_max_iterations: u32,
@@ -57,9 +64,12 @@ pub struct FlowConfig {
     /// Forward-backward check: a point tracked to the new frame and back must land within this
     /// distance of where it started, pixels (Kalal et al. 2010, "Forward-Backward Error").
     pub fb_max_error_px: f32,
-    /// RANSAC inlier threshold of the per-box partial affine (estimateAffinePartial2D), pixels.
+    /// Inlier distance of the per-box partial affine, pixels: the consensus fit's
+    /// ([`crate::box_flow::fit_partial_affine`]; the threshold of RANSAC, Fischler & Bolles 1981,
+    /// and of MSAC's cost, Torr & Zisserman 2000), and `estimateAffinePartial2D`'s in the
+    /// reference path.
     pub box_ransac_threshold_px: f64,
-    /// Fewest RANSAC inliers for a box measurement; fewer and the box is skipped.
+    /// Fewest inliers for a box measurement; fewer and the box is skipped.
     pub box_min_inliers: u32,
     /// Smallest inlier share (inliers / points that passed the forward-backward check).
     pub box_min_inlier_ratio: f32,
@@ -71,7 +81,9 @@ pub struct FlowConfig {
     pub box_min_side_px: f32,
     /// Background sample grid columns over the whole frame (points near boxes are dropped; when
     /// fewer than `2 · background_min_inliers` are left the grid is sampled 2× and then 4× as
-    /// densely). 10×6 instead of 12×7 saves a quarter of the background's Lucas-Kanade cost.
+    /// densely). 8×5 (40 points) instead of 10×6 saves a third of the background's
+    /// Lucas-Kanade cost (~0.15 ms a frame at 1280×720) with the synthetic homography tests
+    /// still within 0.05 px (`tests/flow.rs`); 12×7 was the first default.
     pub background_grid_cols: u32,
     /// Background sample grid rows.
     pub background_grid_rows: u32,
@@ -105,6 +117,7 @@ impl Default for FlowConfig {
             corner_redetect_box_change: 0.1,
             lk_window_px: 9,
             lk_max_level: 2,
+            lk_predicted_max_level: 1,
             lk_max_iterations: 10,
             lk_epsilon_px: 0.03,
             fb_max_error_px: 1.0,
@@ -114,8 +127,8 @@ impl Default for FlowConfig {
             box_max_scale_change: 1.25,
             box_max_rotation_deg: 15.0,
             box_min_side_px: 8.0,
-            background_grid_cols: 10,
-            background_grid_rows: 6,
+            background_grid_cols: 8,
+            background_grid_rows: 5,
             background_box_margin_px: 8.0,
             background_ransac_threshold_px: 1.5,
             background_min_inliers: 12,
@@ -148,6 +161,12 @@ impl Validate for FlowConfig {
             v.fail("lk_window_px", format!("{} must be odd", self.lk_window_px));
         }
         v.range("lk_max_level", f64::from(self.lk_max_level), 0.0, 8.0);
+        v.range(
+            "lk_predicted_max_level",
+            f64::from(self.lk_predicted_max_level),
+            0.0,
+            f64::from(self.lk_max_level),
+        );
         v.range("lk_max_iterations", f64::from(self.lk_max_iterations), 1.0, 1000.0);
         v.above("lk_epsilon_px", self.lk_epsilon_px, 0.0);
         v.above("fb_max_error_px", f64::from(self.fb_max_error_px), 0.0);
