@@ -277,6 +277,9 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             if bench {
+                if std::env::var_os("EHC_LOG").is_none() {
+                    log::set_max_level(log::LevelFilter::Warn);
+                }
                 return bench_sim(&cfg, duration, repeat);
             }
             let options = RunOptions {
