@@ -631,7 +631,9 @@ fn advance(
                             let boxes: Vec<PixelBox> = frame
                                 .tracks
                                 .iter()
-                                .filter(|t| sortie.herd_tracks.contains(&t.id) && ehc_pid::servo::is_current(t))
+                                .filter(|t| {
+                                    sortie.herd_tracks.contains(&t.id) && ehc_pid::servo::is_current(t)
+                                })
                                 .map(|t| t.bbox)
                                 .collect();
                             if let Some(p) = framing_pitch(&boxes, cam, h) {

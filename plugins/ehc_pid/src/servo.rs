@@ -198,7 +198,9 @@ impl VisualServo {
         // of the herd's centre, toward the drone.)
         let (sum, hits) = boxes
             .iter()
-            .filter_map(|b| camera.intersect_height(b.center(), state.position_m, state.attitude, c.target_height_m))
+            .filter_map(|b| {
+                camera.intersect_height(b.center(), state.position_m, state.attitude, c.target_height_m)
+            })
             .fold((Vec3::ZERO, 0.0f32), |(s, k), p| (s + p, k + 1.0));
         if hits == 0.0 {
             return None;
