@@ -300,6 +300,10 @@ fn a_short_sortie_runs_end_to_end_on_fake_devices() {
     let home_error = fin["north_m"].as_f64().unwrap().hypot(fin["east_m"].as_f64().unwrap());
     assert!(home_error < 2.5, "landed {home_error:.1} m from home");
     assert_eq!(p["receive_errors"], 0);
+    // The mission's gimbal pitch reached the autopilot's gimbal manager (MAVLink gimbal v2).
+    assert!(names.contains(&"MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE"), "{names:?}");
+    let pitchyaw = p["message_types"]["GIMBAL_MANAGER_SET_PITCHYAW"].as_u64().unwrap_or(0);
+    assert!(pitchyaw >= 50, "{pitchyaw} GIMBAL_MANAGER_SET_PITCHYAW decoded");
 }
 
 #[test]

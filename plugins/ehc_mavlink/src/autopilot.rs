@@ -33,6 +33,13 @@
 //!   `arm_retry_after_s` while the climb is still asked.
 //! * **Mode watch**: armed in our mode and the HEARTBEAT reports another (a pilot took over,
 //!   a failsafe) → `fc_mode_lost`, once; nothing seizes the vehicle back.
+//! * **Gimbal** (MAVLink gimbal protocol v2), once the autonomy asks for a pitch
+//!   ([`AutopilotLink::set_gimbal_pitch`]): MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE takes primary
+//!   control (sysid/compid −2: "set itself in control"), then GIMBAL_MANAGER_SET_PITCHYAW is
+//!   streamed at [`GIMBAL_RATE_HZ`] (pitch locked to the horizon, yaw following the vehicle).
+//!   A refused or unanswered configure → `fc_gimbal_unavailable`, once, and no more gimbal
+//!   messages (a fixed camera keeps its configured pitch). GIMBAL_DEVICE_ATTITUDE_STATUS from
+//!   any component of the vehicle gives [`Telemetry::gimbal_pitch_deg`].
 use std::collections::VecDeque;
 
 use ehc_core::messages::{BatteryState, VelocityCommand};
@@ -41,6 +48,10 @@ use mavlink::{MavHeader, MessageData};
 
 use crate::config::{AutopilotKind, MavlinkConfig};
 use crate::frames::{BodyNedVelocity, type_mask};
+
+/// GIMBAL_MANAGER_SET_PITCHYAW stream rate, Hz (a gimbal's own loop follows between messages;
+/// the framing asks for a new pitch at most every frame).
+pub const GIMBAL_RATE_HZ: f64 = 10.0;
 
 /// A climb faster than this, m/s, while landed and disarmed asks for arming (as the simulator).
 pub const ARM_CLIMB_THRESHOLD_M_S: f32 = 0.1;
@@ -149,6 +160,8 @@ pub struct Telemetry {
     pub has_position: bool,
     /// An ATTITUDE has arrived.
     pub has_attitude: bool,
+    /// The gimbal's pitch below the horizon, degrees (GIMBAL_DEVICE_ATTITUDE_STATUS), once heard.
+    pub gimbal_pitch_deg: Option<f32>,
 }
 
 impl Telemetry {
@@ -205,6 +218,21 @@ enum Purpose {
     Sequence,
     /// An explicit [`FlightRequest`].
     Request,
+    /// Taking control of the gimbal.
+    Gimbal,
+}
+
+/// Who steers the gimbal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GimbalControl {
+    /// Not asked for yet.
+    Idle,
+    /// MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE sent.
+    Configuring,
+    /// We do: pitch setpoints are streamed.
+    InControl,
+    /// Refused or unanswered: the camera stays as it is.
+    Unavailable,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -291,6 +319,9 @@ pub struct AutopilotLink {
     was_in_companion_mode: bool,
     events: Vec<LinkEvent>,
     counters: LinkCounters,
+    gimbal_goal_deg: Option<f32>,
+    gimbal: GimbalControl,
+    next_gimbal_s: f64,
 }
 
 fn mav_result_name(r: MavResult) -> String {
@@ -320,6 +351,16 @@ impl AutopilotLink {
             was_in_companion_mode: false,
             events: Vec::new(),
             counters: LinkCounters::default(),
+            gimbal_goal_deg: None,
+            gimbal: GimbalControl::Idle,
+            next_gimbal_s: now_s,
+        }
+    }
+
+    /// Ask the gimbal for `pitch_deg` below the horizon (negative down); see the module docs.
+    pub fn set_gimbal_pitch(&mut self, pitch_deg: f32) {
+        if pitch_deg.is_finite() {
+            self.gimbal_goal_deg = Some(pitch_deg.clamp(-90.0, 30.0));
         }
     }
 
@@ -375,6 +416,17 @@ impl AutopilotLink {
         let comp = header.component_id;
         if let MavMessage::HEARTBEAT(hb) = msg {
             self.discover(sys, comp, hb);
+        }
+        // The gimbal is its own component of the vehicle's system.
+        if let MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(g) = msg
+            && self.target.is_some_and(|(s, _)| s == sys)
+        {
+            let [w, x, y, z] = g.q;
+            let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin().to_degrees();
+            if pitch.is_finite() {
+                self.telemetry.gimbal_pitch_deg = Some(pitch);
+            }
+            return;
         }
         if self.target != Some((sys, comp)) {
             return;
@@ -533,6 +585,20 @@ impl AutopilotLink {
     }
 
     fn command_done(&mut self, now_s: f64, cmd: PendingCommand, outcome: Result<(), String>) {
+        if cmd.purpose == Purpose::Gimbal {
+            // Not a flight matter: the mission flies on with a fixed camera.
+            match outcome {
+                Ok(()) => self.gimbal = GimbalControl::InControl,
+                Err(why) => {
+                    self.gimbal = GimbalControl::Unavailable;
+                    self.event(
+                        "fc_gimbal_unavailable",
+                        format!("gimbal manager: configure {why}; the camera keeps its pitch"),
+                    );
+                }
+            }
+            return;
+        }
         let is_mode = cmd.command == MavCmd::MAV_CMD_DO_SET_MODE;
         if let Err(why) = &outcome {
             let kind = match (is_mode, why.starts_with("refused")) {
@@ -678,6 +744,34 @@ impl AutopilotLink {
             None => self.stream_since_s = None,
         }
         self.step_arming(now_s, live);
+        // The gimbal: take control once, then stream the pitch asked.
+        if let Some(goal) = self.gimbal_goal_deg.filter(|_| self.link_up) {
+            match self.gimbal {
+                GimbalControl::Idle => {
+                    self.gimbal = GimbalControl::Configuring;
+                    self.queue.push_back(PendingCommand {
+                        command: MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
+                        params: [-2.0, -2.0, -1.0, -1.0, 0.0, 0.0, 0.0],
+                        purpose: Purpose::Gimbal,
+                    });
+                }
+                GimbalControl::InControl if now_s >= self.next_gimbal_s => {
+                    self.next_gimbal_s = advance(self.next_gimbal_s, 1.0 / GIMBAL_RATE_HZ, now_s);
+                    out.push(MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(GIMBAL_MANAGER_SET_PITCHYAW_DATA {
+                        flags: GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_ROLL_LOCK
+                            | GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_PITCH_LOCK,
+                        pitch: goal.to_radians(),
+                        yaw: 0.0,
+                        pitch_rate: f32::NAN,
+                        yaw_rate: f32::NAN,
+                        target_system: target_sys,
+                        target_component: target_comp,
+                        gimbal_device_id: 0,
+                    }));
+                }
+                _ => {}
+            }
+        }
         // Commands: resend or give up on the one in flight, else start the next.
         if let Some(mut f) = self.in_flight
             && now_s >= f.deadline_s
@@ -894,6 +988,76 @@ mod tests {
             t += 0.01;
         }
         sent
+    }
+
+    fn gimbal_status(pitch_deg: f32) -> MavMessage {
+        let half = pitch_deg.to_radians() * 0.5;
+        MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(GIMBAL_DEVICE_ATTITUDE_STATUS_DATA {
+            q: [half.cos(), 0.0, half.sin(), 0.0],
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn the_gimbal_is_configured_once_then_its_pitch_streamed_and_its_attitude_read() {
+        let mut link = AutopilotLink::new(cfg(), 0.0);
+        link.set_gimbal_pitch(-40.0);
+        let out = fly(&mut link, 0.0, 2.0, MavAutopilot::MAV_AUTOPILOT_PX4, None, &mut |_| {
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        });
+        let configures: Vec<&COMMAND_LONG_DATA> = out
+            .iter()
+            .filter_map(|(_, m)| match m {
+                MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE => {
+                    Some(c)
+                }
+                _ => None,
+            })
+            .collect();
+        assert_eq!(configures.len(), 1);
+        assert_eq!((configures[0].param1, configures[0].param2), (-2.0, -2.0), "take primary control");
+        let pitches: Vec<(f64, &GIMBAL_MANAGER_SET_PITCHYAW_DATA)> = out
+            .iter()
+            .filter_map(|(t, m)| match m {
+                MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(p) => Some((*t, p)),
+                _ => None,
+            })
+            .collect();
+        // About 10 Hz for the ~2 s after the ACK.
+        assert!((17..=21).contains(&pitches.len()), "{}", pitches.len());
+        let p = pitches[0].1;
+        assert!(
+            (p.pitch - (-40f32).to_radians()).abs() < 1e-6 && (p.target_system, p.target_component) == (1, 1)
+        );
+        assert!(
+            p.flags.contains(GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_PITCH_LOCK) && p.pitch_rate.is_nan()
+        );
+        // The gimbal (its own component) reports its attitude.
+        let gimbal = MavHeader { system_id: 1, component_id: 154, sequence: 0 };
+        link.on_message(2.0, &gimbal, &gimbal_status(-38.5));
+        assert!((link.telemetry().gimbal_pitch_deg.unwrap() - -38.5).abs() < 1e-3);
+        // From another system: ignored.
+        link.on_message(2.0, &MavHeader { system_id: 7, ..gimbal }, &gimbal_status(-10.0));
+        assert!((link.telemetry().gimbal_pitch_deg.unwrap() - -38.5).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_vehicle_without_a_gimbal_manager_is_told_once_and_flies_on() {
+        let mut link = AutopilotLink::new(cfg(), 0.0);
+        link.set_gimbal_pitch(-40.0);
+        let out = fly(&mut link, 0.0, 3.0, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA, None, &mut |c| {
+            (c.command == MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE)
+                .then_some(MavResult::MAV_RESULT_UNSUPPORTED)
+        });
+        assert!(!out.iter().any(|(_, m)| matches!(m, MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(_))));
+        let ev = link.take_events();
+        let gimbal: Vec<&LinkEvent> = ev.iter().filter(|e| e.kind == "fc_gimbal_unavailable").collect();
+        assert_eq!(gimbal.len(), 1, "{ev:?}");
+        // Not a flight failure: nothing the mission would count against arming.
+        assert!(!ev.iter().any(|e| e.kind == "fc_command_rejected"), "{ev:?}");
+        link.set_gimbal_pitch(-30.0);
+        let later = fly(&mut link, 3.0, 4.0, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA, None, &mut |_| None);
+        assert!(commands(&later.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>()).is_empty());
     }
 
     const CLIMB: VelocityCommand =

@@ -19,18 +19,23 @@
 //!   ArduPilot: GUIDED, arm, takeoff).
 //! - [`MavlinkRequest`]: arm, disarm, takeoff, land, return to launch, companion mode, as
 //!   COMMAND_LONG.
+//! - `GimbalCommand`: the camera gimbal's pitch (MAVLink gimbal protocol v2: configure for
+//!   control, then GIMBAL_MANAGER_SET_PITCHYAW at 10 Hz).
 //! - `WorldConfig` (resource): `base` is the ENU origin of the published position.
 //!
 //! # Writes
 //! - `VehicleState`, one per step in which GLOBAL_POSITION_INT or ATTITUDE arrived (after both
 //!   have): ENU position (east/north from the fix, up = height above the autopilot's home),
 //!   ENU velocity, body(FLU)→ENU attitude, compass heading, battery, armed, landed.
-//! - `MissionEvent`s: `fc_connected`, `fc_link_lost` (no HEARTBEAT for `link_timeout_s`),
-//!   `fc_link_restored`, `fc_command_rejected`, `fc_command_timeout`, `fc_mode_refused`,
-//!   `fc_arming_failed`, `fc_armed`, `fc_mode_lost`.
+//! - The `CameraGeometry` resource's gimbal pitch, from GIMBAL_DEVICE_ATTITUDE_STATUS, when both
+//!   exist.
+//! - `MissionEvent`s (the log): `fc_connected`, `fc_link_lost` (no HEARTBEAT for
+//!   `link_timeout_s`), `fc_link_restored`, `fc_command_rejected`, `fc_command_timeout`,
+//!   `fc_mode_refused`, `fc_arming_failed`, `fc_armed`, `fc_mode_lost`, `fc_gimbal_unavailable`;
+//!   and each of them but the last as a typed `FlightControllerEvent` (for the mission).
 //! - [`MavlinkStatus`] (resource): link, firmware, mode, arming step, counters.
 //!
-//! Sound and camera commands are not the flight controller's; other backends take them.
+//! Sound and camera power commands are not the flight controller's; other backends take them.
 //!
 //! # Runs in
 //! [`MavlinkSystems::Receive`] in `EhcPhase::Sense`; [`MavlinkSystems::Send`] in `EhcPhase::Act`,

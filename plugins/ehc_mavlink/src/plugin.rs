@@ -81,6 +81,7 @@ pub struct MavlinkStatus {
 enum ToLink {
     Setpoint(VelocityCommand),
     Request(FlightRequest),
+    Gimbal(f32),
 }
 
 enum FromLink {
@@ -179,6 +180,7 @@ fn io_loop(
         loop {
             match to_rx.try_recv() {
                 Ok(ToLink::Setpoint(cmd)) => link.set_setpoint(t, cmd),
+                Ok(ToLink::Gimbal(pitch_deg)) => link.set_gimbal_pitch(pitch_deg),
                 Ok(ToLink::Request(req)) => {
                     if let Err(why) = link.request(req) {
                         let _ = from_tx
@@ -312,6 +314,7 @@ fn receive_from_link(
     mut states: MessageWriter<VehicleState>,
     mut events: MessageWriter<MissionEvent>,
     mut fc_events: MessageWriter<FlightControllerEvent>,
+    geometry: Option<ResMut<CameraGeometry>>,
 ) {
     let mut latest = None;
     for msg in link.from.try_iter() {
@@ -335,6 +338,12 @@ fn receive_from_link(
         }
     }
     let Some(t) = latest else { return };
+    // The camera's geometry follows the gimbal's reported pitch.
+    if let (Some(mut g), Some(pitch)) = (geometry, t.gimbal_pitch_deg)
+        && g.gimbal_pitch_deg != pitch
+    {
+        g.gimbal_pitch_deg = pitch;
+    }
     let Some(world) = world else {
         if !std::mem::replace(&mut *warned, true) {
             log::error!(target: "ehc_mavlink", "no WorldConfig resource: vehicle state cannot be placed in ENU and is not published");
@@ -349,9 +358,13 @@ fn send_to_link(
     link: Res<MavlinkLink>,
     mut commands: MessageReader<VelocityCommand>,
     mut requests: MessageReader<MavlinkRequest>,
+    mut gimbal: MessageReader<GimbalCommand>,
 ) {
     if let Some(cmd) = commands.read().last() {
         let _ = link.to.send(ToLink::Setpoint(*cmd));
+    }
+    if let Some(g) = gimbal.read().last() {
+        let _ = link.to.send(ToLink::Gimbal(g.pitch_deg));
     }
     for r in requests.read() {
         let _ = link.to.send(ToLink::Request(r.0));
@@ -381,6 +394,7 @@ mod tests {
             landed_state: None,
             has_position: true,
             has_attitude: true,
+            gimbal_pitch_deg: None,
         };
         let vs = vehicle_state(&t, &frame, 4.0, 0.3);
         // By hand: the meridian radius at 7.957° is M = a(1−e²)/(1−e² sin²φ)^1.5 = 6 336 657 m,
