@@ -7,13 +7,14 @@ use ehc_core::world::{GeoOrigin, ProtectedArea, WorldConfig};
 use ehc_sim::camera::{CameraConfig, CameraPose, Lighting};
 use ehc_sim::render::{ElephantPose, Scene, SceneRenderer};
 
+/// CPU time of this thread, nanoseconds (`CLOCK_THREAD_CPUTIME_ID`: precise; the run time in
+/// `/proc/thread-self/schedstat` advances only at scheduler ticks on some kernels, 4 ms here).
 fn thread_cpu_ns() -> u64 {
-    // /proc/thread-self/stat fields 14 and 15: user and system time in clock ticks are too coarse;
-    // use the schedstat run time (ns) instead.
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse().ok())
-        .unwrap_or(0)
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `t` is a valid timespec for clock_gettime to write.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime");
+    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
 }
 
 fn main() {
