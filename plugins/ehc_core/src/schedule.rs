@@ -5,11 +5,11 @@
 //!
 //! | phase | who runs there | reads | writes |
 //! |---|---|---|---|
-//! | [`Sense`](EhcPhase::Sense) | backends only (sim world, serial XBee, camera, MAVLink) | hardware / simulated world | raw sensor messages: `RadioFrame`, `NmeaSentence`, `CameraFrame`, `VehicleState`; `CameraTruth` where the backend knows it |
+//! | [`Sense`](EhcPhase::Sense) | backends only (sim world, serial XBee, camera, MAVLink) | hardware / simulated world | raw sensor messages: `RadioFrame`, `NmeaSentence`, `CameraFrame`, `VehicleState`, `FlightControllerEvent`; `CameraTruth` where the backend knows it |
 //! | [`Perceive`](EhcPhase::Perceive) | tag radio, GPS, detector, optical-flow tracker | raw sensor messages; the flow tracker and the detector's tile attention also the previous step's `Tracks` | `TagReport`, `GpsFix`, `Detections` (every N-th frame), `FlowMeasurements` (every frame) |
 //! | [`Associate`](EhcPhase::Associate) | Kalman filter and matching | `Detections`, `FlowMeasurements` | `Tracks` (every frame with either) |
 //! | [`Decide`](EhcPhase::Decide) | mission state machine, failsafes | tracks, fixes, vehicle state | `MissionEvent`, targets, waypoints |
-//! | [`Control`](EhcPhase::Control) | PID visual servo, waypoint follower, flight envelope | targets, vehicle state | `VelocityCommand`, `SoundCommand` |
+//! | [`Control`](EhcPhase::Control) | PID visual servo, waypoint follower, flight envelope | targets, vehicle state | `VelocityCommand`, `SoundCommand`, `CameraCommand`, `GimbalCommand` |
 //! | [`Act`](EhcPhase::Act) | backends only | commands | actuators / simulated forces |
 //!
 //! Tracking is the paper's pipeline unrolled: on every camera frame the flow tracker (`Perceive`)
