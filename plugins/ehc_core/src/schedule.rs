@@ -5,7 +5,7 @@
 //!
 //! | phase | who runs there | reads | writes |
 //! |---|---|---|---|
-//! | [`Sense`](EhcPhase::Sense) | backends only (sim world, serial XBee, camera, MAVLink) | hardware / simulated world | raw sensor messages: `RadioFrame`, `NmeaSentence`, `CameraFrame`, `VehicleState`, `FlightControllerEvent`; `CameraTruth` where the backend knows it |
+//! | [`Sense`](EhcPhase::Sense) | backends only (sim world, serial XBee, camera, MAVLink) | hardware / simulated world | raw sensor messages: `RadioBytes`, `NmeaSentence`, `CameraFrame`, `VehicleState`, `FlightControllerEvent`; `CameraTruth` where the backend knows it |
 //! | [`Perceive`](EhcPhase::Perceive) | tag radio, GPS, detector, optical-flow tracker | raw sensor messages; the flow tracker and the detector's tile attention also the previous step's `Tracks` | `TagReport`, `GpsFix`, `Detections` (every N-th frame), `FlowMeasurements` (every frame) |
 //! | [`Associate`](EhcPhase::Associate) | Kalman filter and matching | `Detections`, `FlowMeasurements` | `Tracks` (every frame with either) |
 //! | [`Decide`](EhcPhase::Decide) | mission state machine, failsafes | tracks, fixes, vehicle state | `MissionEvent`, targets, waypoints |
