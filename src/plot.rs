@@ -28,21 +28,11 @@ pub fn draw_map(
     title: &str,
     size_px: u32,
 ) -> Result<()> {
-    draw_maps(path, world, std::slice::from_ref(history), title, size_px)
+    draw_campaign_map(path, world, std::slice::from_ref(history), title, size_px)
 }
 
 /// Draw every run of a campaign over the farm of `world` into the PNG `path`.
 pub fn draw_campaign_map(
-    path: &Path,
-    world: &WorldConfig,
-    histories: &[MapHistory],
-    title: &str,
-    size_px: u32,
-) -> Result<()> {
-    draw_maps(path, world, histories, title, size_px)
-}
-
-fn draw_maps(
     path: &Path,
     world: &WorldConfig,
     histories: &[MapHistory],

@@ -102,19 +102,12 @@ impl Simulation {
             .collect();
         let link = world.resource::<RadioLinkStats>();
         let tags = world.resource::<SimTags>();
-        let r = &link.rejected;
         let radio = RadioReport {
             packets_sent: tags.sent,
             packets_delivered: tags.delivered,
             tag_reports: link.tag_reports,
             bytes_dropped: link.decoder.bytes_dropped,
-            packets_rejected: r.wrong_length
-                + r.unknown_version
-                + r.unknown_tag
-                + r.bad_mac
-                + r.duplicate
-                + r.too_old
-                + r.bad_field,
+            packets_rejected: link.rejected.total(),
             drone_gps_fixes: world.resource::<GpsStats>().fixes_published,
         };
         let intrusions = world

@@ -255,10 +255,8 @@ pub fn run_hardware(cfg: &EhcConfig, options: &HardwareOptions) -> Result<Hardwa
     let period = Duration::from_secs_f64(1.0 / cfg.core.step_hz);
     let started = Instant::now();
     let mut next = started;
-    let mut updates = 0u64;
     let ended_because = loop {
         app.update();
-        updates += 1;
         if options.stop.load(Ordering::Relaxed) {
             break "signal";
         }
@@ -277,7 +275,7 @@ pub fn run_hardware(cfg: &EhcConfig, options: &HardwareOptions) -> Result<Hardwa
             None => next = now,
         }
     };
-    let summary = summarise(&app, ended_because, started.elapsed().as_secs_f64(), updates);
+    let summary = summarise(&app, ended_because, started.elapsed().as_secs_f64());
     if summary.vehicle.as_ref().is_some_and(|v| !v.landed) {
         log::warn!(target: "ehc", "stopped in flight: the setpoint stream ends and the autopilot's offboard-loss failsafe takes over");
     }
@@ -287,7 +285,7 @@ pub fn run_hardware(cfg: &EhcConfig, options: &HardwareOptions) -> Result<Hardwa
     Ok(summary)
 }
 
-fn summarise(app: &App, ended_because: &str, wall_seconds: f64, _updates: u64) -> HardwareSummary {
+fn summarise(app: &App, ended_because: &str, wall_seconds: f64) -> HardwareSummary {
     let world = app.world();
     let sortie = world.get_resource::<Sortie>().cloned().unwrap_or_default();
     let state = world.get_resource::<State<MissionState>>().map_or("none", |s| s.get().name());
@@ -297,7 +295,6 @@ fn summarise(app: &App, ended_because: &str, wall_seconds: f64, _updates: u64) -
     let radio = world.resource::<RadioLinkStats>();
     let fc = world.resource::<MavlinkStatus>();
     let sound = world.resource::<SoundStatus>();
-    let r = &radio.rejected;
     HardwareSummary {
         ended_because: ended_because.into(),
         wall_seconds,
@@ -323,13 +320,7 @@ fn summarise(app: &App, ended_because: &str, wall_seconds: f64, _updates: u64) -
             serial_disconnects: serial.disconnects,
             serial_reconnects: serial.reconnects,
             tag_reports: radio.tag_reports,
-            tag_packets_rejected: r.wrong_length
-                + r.unknown_version
-                + r.unknown_tag
-                + r.bad_mac
-                + r.duplicate
-                + r.too_old
-                + r.bad_field,
+            tag_packets_rejected: radio.rejected.total(),
             fc_connected: fc.connected,
             fc_firmware: fc.firmware.into(),
             fc_setpoints_sent: fc.counters.setpoints_sent,

@@ -6,7 +6,7 @@
 //! of a synthesised buzz ([`bee_buzz_wav`]) written next to the run's log. With no player
 //! (`player = []`) the switches are only logged, so a drone without a speaker still flies.
 //! A player that cannot be started is logged once per switch-on and the loop goes on.
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 
 use bevy::prelude::*;
@@ -207,14 +207,14 @@ fn drive_player(
     }
 }
 
-/// Whether `path` is a WAV this module could have written (for tests and checks).
-pub fn is_pcm_wav(path: &Path) -> bool {
-    std::fs::read(path).is_ok_and(|b| b.len() > 44 && &b[0..4] == b"RIFF" && &b[8..16] == b"WAVEfmt ")
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Whether `path` holds a RIFF/WAVE file with its format chunk first, as written here.
+    fn is_pcm_wav(path: &std::path::Path) -> bool {
+        std::fs::read(path).is_ok_and(|b| b.len() > 44 && &b[0..4] == b"RIFF" && &b[8..16] == b"WAVEfmt ")
+    }
 
     fn samples(wav: &[u8]) -> Vec<f32> {
         wav[44..].chunks_exact(2).map(|b| i16::from_le_bytes([b[0], b[1]]) as f32).collect()

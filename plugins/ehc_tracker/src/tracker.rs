@@ -411,16 +411,18 @@ impl FlowTracker {
                     s.forward.push(p);
                     s.status.push(0);
                 }
-                let (forward, status) = (s.forward.as_mut_slice(), s.status.as_mut_slice());
-                let (to, st) = (s.predicted_to.as_slice(), s.predicted_status.as_slice());
-                for ((&i, &q), &ok) in s.predicted_index.iter().zip(to).zip(st) {
-                    (forward[i], status[i]) = (q, ok);
-                }
+                scatter(
+                    &s.predicted_index,
+                    &s.predicted_to,
+                    &s.predicted_status,
+                    &mut s.forward,
+                    &mut s.status,
+                );
                 // Every point not tracked yet, in order: fresh ones and lost kept ones.
                 s.unpredicted_index.clear();
                 s.unpredicted.clear();
                 let points = s.points.as_slice();
-                for (i, &ok) in status.iter().enumerate() {
+                for (i, &ok) in s.status.as_slice().iter().enumerate() {
                     if ok == 0 {
                         s.unpredicted_index.push(i);
                         s.unpredicted.push(points[i]);
@@ -437,11 +439,13 @@ impl FlowTracker {
                         &mut s.predicted_status,
                         &mut s.error,
                     )?;
-                    let (forward, status) = (s.forward.as_mut_slice(), s.status.as_mut_slice());
-                    let (to, st) = (s.predicted_to.as_slice(), s.predicted_status.as_slice());
-                    for ((&i, &q), &ok) in s.unpredicted_index.iter().zip(to).zip(st) {
-                        (forward[i], status[i]) = (q, ok);
-                    }
+                    scatter(
+                        &s.unpredicted_index,
+                        &s.predicted_to,
+                        &s.predicted_status,
+                        &mut s.forward,
+                        &mut s.status,
+                    );
                 }
             }
             lk.track(
@@ -502,14 +506,9 @@ impl FlowTracker {
                         &mut s.retry_back_status,
                         &mut s.error,
                     )?;
-                    let (forward, status) = (s.forward.as_mut_slice(), s.status.as_mut_slice());
-                    let (backward, back_status) = (s.backward.as_mut_slice(), s.back_status.as_mut_slice());
-                    let (to, st) = (s.predicted_to.as_slice(), s.predicted_status.as_slice());
-                    let (back, back_st) = (s.predicted_from.as_slice(), s.retry_back_status.as_slice());
-                    for (k, &i) in s.unpredicted_index.iter().enumerate() {
-                        (forward[i], status[i]) = (to[k], st[k]);
-                        (backward[i], back_status[i]) = (back[k], back_st[k]);
-                    }
+                    let i = &s.unpredicted_index;
+                    scatter(i, &s.predicted_to, &s.predicted_status, &mut s.forward, &mut s.status);
+                    scatter(i, &s.predicted_from, &s.retry_back_status, &mut s.backward, &mut s.back_status);
                 }
             }
         }
@@ -592,6 +591,21 @@ impl std::fmt::Debug for FlowTracker {
 /// Fill `from` / `to` with the points of `range` that both LK passes tracked (`status`: forward,
 /// backward), that landed in the frame and whose forward-backward error is at most `fb_max_px`.
 #[allow(clippy::too_many_arguments)]
+
+/// Writes the `k`-th of `points`/`status` (LK's output for a subset of the points) to position
+/// `index[k]` of `into`/`into_status` (the outputs for all of them).
+fn scatter(
+    index: &[usize],
+    points: &Vector<Point2f>,
+    status: &Vector<u8>,
+    into: &mut Vector<Point2f>,
+    into_status: &mut Vector<u8>,
+) {
+    let (into, into_status) = (into.as_mut_slice(), into_status.as_mut_slice());
+    for ((&i, &q), &ok) in index.iter().zip(points.as_slice()).zip(status.as_slice()) {
+        (into[i], into_status[i]) = (q, ok);
+    }
+}
 fn select_tracked(
     points: &Vector<Point2f>,
     forward: &Vector<Point2f>,
