@@ -163,10 +163,10 @@ fn watch_geofence(
             satellites: r.fix.satellites,
         });
         let state = base.tags.entry(r.tag_id).or_default();
-        if let Some((t0, p0)) = state.last {
-            if r.stamp_s > t0 {
-                state.velocity_m_s = (p - p0) / (r.stamp_s - t0) as f32;
-            }
+        if let Some((t0, p0)) = state.last
+            && r.stamp_s > t0
+        {
+            state.velocity_m_s = (p - p0) / (r.stamp_s - t0) as f32;
         }
         state.last = Some((r.stamp_s, p));
         let d = world.protected_area.signed_distance(p.truncate());

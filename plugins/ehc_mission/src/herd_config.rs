@@ -50,6 +50,10 @@ pub struct HerdConfig {
     pub expel_outward_speed_m_s: f32,
     /// Gain of the move around the herd onto the stand-off bearing, 1/s.
     pub orbit_gain: f32,
+    /// Integral gain of the move around the herd, m/s per metre of arc per second.
+    pub orbit_ki: f32,
+    /// Largest velocity the orbit's integral may command, m/s.
+    pub orbit_integral_limit_m_s: f32,
     /// The bee sound is on only while the drone is within this angle of the stand-off bearing,
     /// degrees.
     pub sound_within_deg: f32,
@@ -65,6 +69,14 @@ pub struct HerdConfig {
     pub framing_gain: f32,
     /// Pitches the framing may ask for, degrees [lowest, highest].
     pub framing_pitch_range_deg: [f32; 2],
+    /// Longest a herd member out of the camera's view is remembered, seconds (0: not at all;
+    /// [`crate::herd_memory`]).
+    pub member_memory_s: f32,
+    /// A track new to the herd this close to a remembered member's prediction is that member, m.
+    pub member_merge_radius_m: f32,
+    /// A remembered member's prediction in clear view with nothing there for this long is
+    /// dropped, seconds.
+    pub member_in_view_timeout_s: f32,
 }
 
 impl Default for HerdConfig {
@@ -85,14 +97,19 @@ impl Default for HerdConfig {
             max_prediction_s: 60.0,
             expel_margin_m: 300.0,
             expel_outward_speed_m_s: 0.3,
-            orbit_gain: 0.6,
+            orbit_gain: 0.9,
+            orbit_ki: 0.3,
+            orbit_integral_limit_m_s: 2.0,
             sound_within_deg: 45.0,
             feed_forward: 1.0,
-            velocity_filter_s: 1.0,
+            velocity_filter_s: 0.5,
             home_radius_m: 1.5,
             framing: true,
             framing_gain: 0.2,
             framing_pitch_range_deg: [-75.0, -30.0],
+            member_memory_s: 300.0,
+            member_merge_radius_m: 3.0,
+            member_in_view_timeout_s: 1.5,
         }
     }
 }
@@ -122,11 +139,16 @@ impl Validate for HerdConfig {
         v.range("expel_margin_m", self.expel_margin_m.into(), 0.0, 10_000.0);
         v.range("expel_outward_speed_m_s", self.expel_outward_speed_m_s.into(), 0.0, 10.0);
         v.range("orbit_gain", self.orbit_gain.into(), 0.0, 10.0);
+        v.range("orbit_ki", self.orbit_ki.into(), 0.0, 10.0);
+        v.range("orbit_integral_limit_m_s", self.orbit_integral_limit_m_s.into(), 0.0, 20.0);
         v.range("sound_within_deg", self.sound_within_deg.into(), 0.0, 180.0);
         v.range("feed_forward", self.feed_forward.into(), 0.0, 1.0);
         v.range("velocity_filter_s", self.velocity_filter_s.into(), 0.01, 60.0);
         v.range("home_radius_m", self.home_radius_m.into(), 0.1, 100.0);
         v.range("framing_gain", self.framing_gain.into(), 0.0, 1.0);
+        v.range("member_memory_s", self.member_memory_s.into(), 0.0, 3600.0);
+        v.range("member_merge_radius_m", self.member_merge_radius_m.into(), 0.0, 100.0);
+        v.range("member_in_view_timeout_s", self.member_in_view_timeout_s.into(), 0.0, 600.0);
         let [lo, hi] = self.framing_pitch_range_deg;
         v.range("framing_pitch_range_deg[0]", lo.into(), -90.0, 0.0);
         v.range("framing_pitch_range_deg[1]", hi.into(), -90.0, 0.0);

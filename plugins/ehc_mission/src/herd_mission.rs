@@ -23,9 +23,13 @@
 //!   `match_radius_m`. Nothing after `search_after_s`: it circles the prediction at the stand-off
 //!   distance, facing in. Nothing after `acquire_timeout_s`: Return.
 //! * **Herd**: the target and every track within `herd_radius_m` of it are the herd; the visual
-//!   servo (`ehc_pid`) keeps their centroid centred at the stand-off range; a lateral term moves
-//!   the drone around the herd onto the protected area's side, the herd's estimated velocity is
-//!   fed forward, and the bee sound is on. The gimbal frames the herd ([`framing_pitch`]: the
+//!   servo (`ehc_pid`) keeps their centroid centred at the stand-off range; a lateral term (with
+//!   an integral for a steady cross wind) moves the drone around the herd onto the protected
+//!   area's side, the herd's velocity (its members' own motion, not the centre's jumps as they
+//!   come into view) is fed forward, and the bee sound is on. Members that leave the view (the
+//!   rear of the family walks beside and under the drone at the stand-off) are remembered where
+//!   the family's formation puts them ([`crate::herd_memory`]) and count in the centre, and in
+//!   the rear elephant that must be out. The gimbal frames the herd ([`framing_pitch`]: the
 //!   herd's vertical extent centred in the frame), so members strung out ahead or behind stay in
 //!   view (a fleeing family is 25–30 m deep; the view sees ~30 m of ground); elsewhere it holds
 //!   the configured pitch. Expelled when every tagged elephant of the herd is
@@ -51,8 +55,12 @@ use ehc_pid::{ServoCommand, ServoGoal, ServoSystems, ServoTarget};
 use crate::failsafe::{charge_left_after_return, geofence_breach};
 use crate::ground_base::{GroundBaseSystems, HerdTags};
 use crate::guidance::{Facing, fly_to, to_body};
+use crate::herd_memory::{HerdMemory, MemoryLimits, Sighting};
 use crate::herding::{is_expelled, outward, standoff_point};
 use crate::waypoints::{MissionConfig, MissionSystems};
+
+/// The orbit's integral acts within this bearing error of the stand-off bearing, radians (10°).
+const ORBIT_INTEGRAL_WITHIN_RAD: f32 = 0.1745;
 
 /// COCO class id of an elephant.
 const ELEPHANT_CLASS: u16 = 21;
@@ -209,6 +217,8 @@ pub struct Sortie {
     pub gimbal_goal_deg: Option<f32>,
     /// The camera's configured pitch (as first seen), degrees.
     pub default_pitch_deg: Option<f32>,
+    /// The herd's members out of the camera's view (while herding).
+    pub herd_memory: HerdMemory,
 }
 
 impl Sortie {
@@ -341,6 +351,30 @@ fn track_points(
         .collect()
 }
 
+/// Whether `b` lies inside the frame by a margin of 1% (not cut by its edge).
+fn is_whole(b: &PixelBox, camera: &CameraGeometry) -> bool {
+    let (w, h) = (camera.width_px as f32, camera.height_px as f32);
+    b.x_min > 0.01 * w && b.x_max < 0.99 * w && b.y_min > 0.01 * h && b.y_max < 0.99 * h
+}
+
+/// Whether an elephant standing at ground point `p` would be seen in `frame`: its centre (at
+/// `height` m) in the middle 80% of the image's width and height, and not behind any track's box.
+fn in_clear_view(
+    p: Vec2,
+    frame: &Tracks,
+    camera: &CameraGeometry,
+    state: &VehicleState,
+    height: f32,
+) -> bool {
+    let Some(px) = camera.project(p.extend(height), state.position_m, state.attitude) else { return false };
+    let (w, h) = (camera.width_px as f32, camera.height_px as f32);
+    let inside = px.x > 0.1 * w && px.x < 0.9 * w && px.y > 0.1 * h && px.y < 0.9 * h;
+    let b = |t: &Track| {
+        px.x >= t.bbox.x_min && px.x <= t.bbox.x_max && px.y >= t.bbox.y_min && px.y <= t.bbox.y_max
+    };
+    inside && !frame.tracks.iter().any(b)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn advance(
     state: Res<State<MissionState>>,
@@ -398,6 +432,7 @@ fn advance(
     }
     if s != MissionState::Herd {
         sortie.gimbal_goal_deg = None;
+        sortie.herd_memory.clear();
     }
     let mut t = Transitions { next: &mut next, events: &mut events, now, from: s, done: false };
     let home = Vec2::from_array(world.home_m);
@@ -588,7 +623,11 @@ fn advance(
                     sortie.herd =
                         Some(HerdEstimate { position_m: p, velocity_m_s: Vec2::ZERO, stamp_s: now });
                     sortie.tag_stale_reported = false;
-                    goal = Some(ServoGoal { track_ids: vec![id], standoff_m: h.standoff_m });
+                    goal = Some(ServoGoal {
+                        track_ids: vec![id],
+                        standoff_m: h.standoff_m,
+                        unseen_members_m: Vec::new(),
+                    });
                     t.go(
                         sortie,
                         MissionState::Herd,
@@ -640,8 +679,33 @@ fn advance(
                                 sortie.gimbal_goal_deg = Some(p);
                             }
                         }
-                        let rear =
-                            herd.iter().map(|(_, p)| area.signed_distance(*p)).fold(f32::INFINITY, f32::min);
+                        let seen: Vec<Sighting> = herd
+                            .iter()
+                            .map(|&&(track_id, point_m)| Sighting {
+                                track_id,
+                                point_m,
+                                whole: frame
+                                    .tracks
+                                    .iter()
+                                    .find(|t| t.id == track_id)
+                                    .is_some_and(|t| is_whole(&t.bbox, cam)),
+                            })
+                            .collect();
+                        let limits = MemoryLimits {
+                            max_age_s: f64::from(h.member_memory_s),
+                            merge_radius_m: h.member_merge_radius_m,
+                            in_view_timeout_s: f64::from(h.member_in_view_timeout_s),
+                            herd_radius_m: h.herd_radius_m,
+                        };
+                        let velocity = sortie.herd.map_or(Vec2::ZERO, |e| e.velocity_m_s);
+                        let view = |p: Vec2| in_clear_view(p, frame, cam, &vs, servo_height(&servo_cfg));
+                        sortie.herd_memory.update(now, &seen, velocity, centre, view, &limits);
+                        let rear = herd
+                            .iter()
+                            .map(|x| x.1)
+                            .chain(sortie.herd_memory.points())
+                            .map(|p| area.signed_distance(p))
+                            .fold(f32::INFINITY, f32::min);
                         if rear.is_finite() {
                             sortie.herd_rear = Some((rear, now));
                         }
@@ -655,7 +719,12 @@ fn advance(
                     sortie.herd = Some(match sortie.herd {
                         Some(prev) if cmd.stamp_s > prev.stamp_s => {
                             let dt = (cmd.stamp_s - prev.stamp_s) as f32;
-                            let raw = (p - prev.position_m) / dt;
+                            // The members' own motion: the centre's jumps when one comes into
+                            // or leaves the view are not the herd's velocity.
+                            let raw = sortie
+                                .herd_memory
+                                .formation_velocity_m_s()
+                                .unwrap_or((p - prev.position_m) / dt);
                             let a = dt / (h.velocity_filter_s + dt);
                             HerdEstimate {
                                 position_m: p,
@@ -716,8 +785,11 @@ fn advance(
                         format!("target unseen for {seen_age:.1} s: re-acquire from GPS"),
                     );
                 } else {
-                    goal =
-                        Some(ServoGoal { track_ids: sortie.herd_tracks.clone(), standoff_m: h.standoff_m });
+                    goal = Some(ServoGoal {
+                        track_ids: sortie.herd_tracks.clone(),
+                        standoff_m: h.standoff_m,
+                        unseen_members_m: sortie.herd_memory.points().collect(),
+                    });
                 }
             }
             MissionState::Return => {
@@ -759,11 +831,15 @@ fn command(
     mut sound_out: MessageWriter<SoundCommand>,
     mut camera_out: MessageWriter<CameraCommand>,
     mut gimbal_out: MessageWriter<GimbalCommand>,
+    mut orbit_integral: Local<f32>,
 ) {
     let c = &config.mission;
     let h = &c.herd;
     let now = step.elapsed_s();
     let s = *state.get();
+    if s != MissionState::Herd {
+        *orbit_integral = 0.0;
+    }
     let servo = servo.read().last().cloned();
     let Some(vs) = sortie.vehicle else { return };
     let home = Vec2::from_array(world.home_m);
@@ -812,7 +888,10 @@ fn command(
             }
             None => VelocityCommand::HOLD,
         },
-        MissionState::Herd => herd_command(c, &sortie, &vs, area, servo.as_ref(), target),
+        MissionState::Herd => {
+            let dt = step.dt_s as f32;
+            herd_command(c, &sortie, &vs, area, servo.as_ref(), target, (&mut *orbit_integral, dt))
+        }
         MissionState::Return if now < sortie.hold_until_s => VelocityCommand::HOLD,
         MissionState::Return => fly_to(c, &vs, home.extend(h.cruise_altitude_m), false, Facing::Travel),
         MissionState::Land => fly_to(c, &vs, sortie.land_at.unwrap_or(home).extend(0.0), true, Facing::Keep),
@@ -843,6 +922,7 @@ fn herd_command(
     area: &ehc_core::world::ProtectedArea,
     servo: Option<&ServoCommand>,
     target: Option<Vec2>,
+    (orbit_integral, dt): (&mut f32, f32),
 ) -> VelocityCommand {
     let h = &c.herd;
     let Some(centre) = target else { return VelocityCommand::HOLD };
@@ -855,8 +935,15 @@ fn herd_command(
     let drone = vs.position_m.truncate();
     let radial = (drone - centre).normalize_or(-outward(area, centre));
     let phi = bearing_error(area, centre, drone);
-    let tangential =
-        radial.perp() * (h.orbit_gain * phi * h.standoff_m).clamp(-c.cruise_speed_m_s, c.cruise_speed_m_s);
+    // The integral only once the drone is nearly round (the orbit of an arrival behind the
+    // herd must not wind it up): it takes up a steady wind's share of the tangential error.
+    let arc_m = phi * h.standoff_m;
+    if phi.abs() < ORBIT_INTEGRAL_WITHIN_RAD {
+        *orbit_integral = (*orbit_integral + h.orbit_ki * arc_m * dt)
+            .clamp(-h.orbit_integral_limit_m_s, h.orbit_integral_limit_m_s);
+    }
+    let tangential = radial.perp()
+        * (h.orbit_gain * arc_m + *orbit_integral).clamp(-c.cruise_speed_m_s, c.cruise_speed_m_s);
     let velocity = sortie.herd.map_or(Vec2::ZERO, |e| e.velocity_m_s) * h.feed_forward + tangential;
     let (ff_forward, ff_right) = to_body(velocity, heading);
     let up = (c.altitude_gain * (h.herd_altitude_m - vs.position_m.z))

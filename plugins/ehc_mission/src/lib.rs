@@ -4,8 +4,9 @@
 //! give up. Two missions share one guidance law ([`guidance`]):
 //! * the **herding mission** ([`herd_mission`]): the paper's state machine as Bevy `States`
 //!   (Idle → Takeoff → Transit → Acquire → Herd → Return → Land, plus LinkLost), dispatched by
-//!   the ground base, herding with the visual servo of `ehc_pid` on the geometry of [`herding`],
-//!   guarded by the failsafes of [`failsafe`] (battery reserve, geofence, link loss);
+//!   the ground base, herding with the visual servo of `ehc_pid` on the geometry of [`herding`]
+//!   and the memory of members out of view of [`herd_memory`], guarded by the failsafes of
+//!   [`failsafe`] (battery reserve, geofence, link loss);
 //! * a **scripted waypoint mission** ([`waypoints`], `mode = "waypoints"`) for patrols and tests.
 //!
 //! It also holds the **ground base** ([`ground_base`]): the farm station's geofence that turns
@@ -47,6 +48,7 @@ pub mod failsafe;
 pub mod ground_base;
 pub mod guidance;
 pub mod herd_config;
+pub mod herd_memory;
 pub mod herd_mission;
 pub mod herding;
 pub mod waypoints;

@@ -6,7 +6,13 @@
 //!   noise is not amplified (Åström & Hägglund, *Advanced PID Control*, 2006, §3.3);
 //! * **anti-windup by conditional integration (clamping)**: the integrator stops while the output
 //!   is saturated in the direction the error would push it, and is bounded by `integral_limit`;
+//!   with `integral_band` > 0 it also stops while the error is larger than that (integral
+//!   separation: a large step, such as an approach from tens of metres, is the proportional
+//!   term's job, and an integral wound up on it overshoots the setpoint afterwards; Åström &
+//!   Hägglund 2006, §3.5);
 //! * **output limits** and a **rate limit** on how fast the output may change;
+//! * **bumpless transfer**: a loop that takes over from another controller starts from the
+//!   output the vehicle already flies ([`Pid::start_from`]), so the hand-over is not a step;
 //! * **reset** on mode change, and **coasting** when the measurement is missing: the output decays
 //!   toward zero with the filter time constant instead of jumping, and the integrator freezes.
 use ehc_core::config::{Validate, Validator};
@@ -30,6 +36,9 @@ pub struct PidGains {
     pub output_limit: f32,
     /// Largest output change per second (output units per second).
     pub rate_limit_per_s: f32,
+    /// The integrator runs only while |error| is at most this (error units; 0: always).
+    #[serde(default)]
+    pub integral_band: f32,
 }
 
 impl Validate for PidGains {
@@ -41,6 +50,7 @@ impl Validate for PidGains {
         v.range("integral_limit", self.integral_limit.into(), 0.0, 1000.0);
         v.range("output_limit", self.output_limit.into(), 0.0, 1000.0);
         v.range("rate_limit_per_s", self.rate_limit_per_s.into(), 0.001, 10_000.0);
+        v.range("integral_band", self.integral_band.into(), 0.0, 1.0e6);
     }
 }
 
@@ -63,6 +73,14 @@ impl Pid {
     /// Forget all state (on a mode change).
     pub fn reset(&mut self) {
         *self = Self::new(self.gains);
+    }
+
+    /// Bumpless transfer: take `output` (clamped to the output limit) as the loop's last output,
+    /// so the rate limit leads from what the vehicle flies now to what the loop asks for.
+    pub fn start_from(&mut self, output: f32) {
+        if output.is_finite() {
+            self.output = output.clamp(-self.gains.output_limit, self.gains.output_limit);
+        }
     }
 
     /// The last output.
@@ -99,7 +117,8 @@ impl Pid {
         // Conditional integration: not while saturated and pushing further into saturation.
         let saturated_high = unsaturated_without_new_integral >= g.output_limit && error > 0.0;
         let saturated_low = unsaturated_without_new_integral <= -g.output_limit && error < 0.0;
-        if !(saturated_high || saturated_low) && g.ki != 0.0 {
+        let outside_band = g.integral_band > 0.0 && error.abs() > g.integral_band;
+        if !(saturated_high || saturated_low || outside_band) && g.ki != 0.0 {
             let bound = g.integral_limit / g.ki.abs();
             self.integral = (self.integral + error * dt_s).clamp(-bound, bound);
         }
@@ -136,6 +155,7 @@ mod tests {
             integral_limit: 1.0,
             output_limit: 3.0,
             rate_limit_per_s: 100.0,
+            integral_band: 0.0,
         }
     }
 
@@ -175,6 +195,31 @@ mod tests {
         // So when the error reverses, the output follows at once.
         let u = pid.update(-1.0, 0.0, DT);
         assert!(u < 0.0, "{u}");
+    }
+
+    #[test]
+    fn a_loop_taking_over_starts_from_the_current_output() {
+        let mut pid = Pid::new(PidGains { ki: 0.0, kd: 0.0, rate_limit_per_s: 4.0, ..gains() });
+        pid.start_from(2.5);
+        // The loop wants 0 (no error): it leads there at the rate limit, not in one step.
+        let u = pid.update(0.0, 0.0, 0.1);
+        assert!((u - 2.1).abs() < 1e-5, "{u}");
+        pid.start_from(50.0);
+        assert_eq!(pid.output(), gains().output_limit);
+    }
+
+    #[test]
+    fn integral_runs_only_within_its_band() {
+        let mut pid =
+            Pid::new(PidGains { kp: 0.0, kd: 0.0, integral_band: 2.0, output_limit: 100.0, ..gains() });
+        // An error of 5 (outside the band): no integral, however long.
+        for _ in 0..100 {
+            pid.update(5.0, 0.0, 0.1);
+        }
+        assert_eq!(pid.integral_term(), 0.0);
+        // Within it, the integral grows.
+        pid.update(1.0, 0.0, 0.1);
+        assert!(pid.integral_term() > 0.0);
     }
 
     #[test]

@@ -4,7 +4,9 @@
 //! Errors. The target is one track or a herd of them; its centre is the mean of the members'
 //! ground points (each box centre's ray met with the plane at `target_height_m`: the ground point
 //! of the boxes' mean pixel would fall metres short of a herd strung out in depth, the view
-//! compressing distance with depth), its size the mean box area. Both are read through the
+//! compressing distance with depth) and of the members the goal says are out of view
+//! ([`ServoGoal::unseen_members_m`], the mission's memory of a herd's rear walking beside and
+//! under the drone), its size the mean box area of the members seen. Both are read through the
 //! camera's geometry and the drone's attitude, so the drone's own tilt while it accelerates is
 //! not mistaken for target motion; the bearing and the range are those of that centre:
 //! * **Δx → bearing** `β`: the horizontal angle from the nose to the target's centre
@@ -28,18 +30,23 @@
 //! Tuning (on the simulator). The loops act on metres and radians, so gains are physical. A
 //! proportional gain `k_p` gives a first-order approach with time constant `1/k_p`, which must be
 //! slower than the drone's velocity response (0.8 s in `[sim.drone]`) to stay well damped:
-//! forward `k_p = 0.6 /s` (τ ≈ 1.7 s) with a small integral (0.05 /s²) for a target walking
-//! steadily, and a derivative of 0.1–0.2 s filtered at 0.3 s to damp the approach; yaw
-//! `k_p = 1.5 /s` (τ ≈ 0.7 s, faster than the translation so the target stays in view). The
-//! step response on an ideal vehicle (target 30° off the nose, 12 m beyond the stand-off)
-//! settles with under 1.5 m of overshoot (`the_loops_centre_the_target_at_the_standoff`). The
-//! gains were then compared on 20-run campaigns of the default scenario by the mean distance
-//! from the ideal stand-off point: stiffer loops (forward 1.0, lateral 0.8, orbit 1.0 /s) gave
-//! 2.50 m against 2.45 m, more integral action (0.15 / 0.1) 3.13 m, so the defaults stayed; the
-//! error was dominated by what the camera saw of the herd: the gimbal's pitch
-//! (`configs/default.toml`), the mean of ground points instead of pixels (20 runs, seeds 1-20:
-//! median trajectory match 42% → 52%), and the mission's framing of the herd with the gimbal
-//! (→ 73%; `ehc_mission::herd_mission::framing_pitch`).
+//! forward `k_p = 0.9 /s` (τ ≈ 1.1 s) with a small integral (0.05 /s²) for a target walking
+//! steadily, acting only within 2 m of the stand-off (`integral_band`: an integral wound up on
+//! the approach from 30-40 m overshot the point by 1.5 m and took 15 s to unwind), and a
+//! derivative of 0.2 s filtered at 0.3 s to damp the approach; yaw `k_p = 1.5 /s` (τ ≈ 0.7 s,
+//! faster than the translation so the target stays in view). When the servo takes the vehicle
+//! over its loops start from the velocity it flies ([`VisualServo::start_from`], bumpless), not
+//! from rest. The step response on an ideal vehicle (target 30° off the nose, 12 m beyond the
+//! stand-off) settles with under 1.5 m of overshoot (`the_loops_centre_the_target_at_the_standoff`).
+//! The defaults were chosen on 40-run campaigns of the default scenario (seeds 1-40) by the
+//! trajectory match (share of herding time within 1 m of the ideal stand-off point), once the
+//! herd's estimate was right (the mission's member memory): forward `k_p` 0.6 → 0.9 with the
+//! herd velocity filtered at 0.5 s instead of 1 s, 90.5% → 93.5% median; the integral band
+//! 88.9% → 90.5%; bumpless transfer → 94.3%; the range from the box area given no weight
+//! (`area_weight = 0`; 81% → 88% median on seeds 1-40 at the time): it is the range to the
+//! members *seen*, while the centre includes the members out of view, and an elephant's area
+//! changes by two with its pose. Within the noise of those campaigns (±0.5%): forward output
+//! limits 6-9 m/s and rate limits 4-6 m/s², `kd` 0.1-0.3, lateral `k_p` 0.6 (worse, 93.5%).
 use bevy::prelude::*;
 use ehc_core::config::{Validate, Validator};
 use ehc_core::prelude::*;
@@ -95,6 +102,9 @@ pub struct ServoGoal {
     pub track_ids: Vec<u64>,
     /// Horizontal stand-off distance from the target, metres.
     pub standoff_m: f32,
+    /// Members of the target out of the camera's view, where the owner believes they are (ENU
+    /// ground points, metres): they count in the target's centre as the seen members do.
+    pub unseen_members_m: Vec<Vec2>,
 }
 
 /// The errors the loops act on, from one frame.
@@ -178,11 +188,31 @@ impl VisualServo {
         *self = Self::new(self.config.clone());
     }
 
+    /// Bumpless transfer from whoever flew the vehicle before the servo: the loops start from its
+    /// current forward and right velocity (m/s, body frame) and yaw rate (rad/s), not from rest.
+    pub fn start_from(&mut self, forward_m_s: f32, right_m_s: f32, yaw_rate_rad_s: f32) {
+        self.forward.start_from(forward_m_s);
+        self.lateral.start_from(right_m_s);
+        self.yaw.start_from(yaw_rate_rad_s);
+    }
+
     /// The errors of a target made of `boxes`, seen by `camera` from the vehicle in `state`, or
     /// `None` if its point does not look down to the target's height.
     pub fn errors(
         &self,
         boxes: &[PixelBox],
+        camera: &CameraGeometry,
+        state: &VehicleState,
+    ) -> Option<ServoErrors> {
+        self.errors_with_unseen(boxes, &[], camera, state)
+    }
+
+    /// [`Self::errors`] of a target made of `boxes` and of members out of view at ground points
+    /// `unseen_m` (they move its centre, not its size). Nothing without a box.
+    pub fn errors_with_unseen(
+        &self,
+        boxes: &[PixelBox],
+        unseen_m: &[Vec2],
         camera: &CameraGeometry,
         state: &VehicleState,
     ) -> Option<ServoErrors> {
@@ -205,7 +235,8 @@ impl VisualServo {
         if hits == 0.0 {
             return None;
         }
-        let target = sum / hits;
+        let unseen = unseen_m.iter().map(|p| p.extend(c.target_height_m)).sum::<Vec3>();
+        let target = (sum + unseen) / (hits + unseen_m.len() as f32);
         let eye = camera.centre_world(state.position_m, state.attitude);
         let offset = (target - eye).truncate();
         let range_from_row = offset.length();
@@ -313,9 +344,18 @@ fn run_servo(
         *last_state = Some(*s);
     }
     let latest = tracks.read().last().cloned();
-    // A goal set or cleared restarts the loops; a herd gaining or losing a track does not.
+    // A goal set or cleared restarts the loops (a goal set: from the velocity the vehicle flies,
+    // bumpless); a herd gaining or losing a track does not.
     if last_goal.is_some() != target.0.is_some() {
         servo.reset();
+        if let (Some(_), Some(s)) = (&target.0, last_state.as_ref()) {
+            let (forward, right) = (
+                Vec2::new(s.heading_rad.sin(), s.heading_rad.cos()),
+                Vec2::new(s.heading_rad.cos(), -s.heading_rad.sin()),
+            );
+            let v = s.velocity_m_s.truncate();
+            servo.start_from(v.dot(forward), v.dot(right), 0.0);
+        }
     }
     *last_goal = target.0.clone();
     let (Some(goal), Some(camera), Some(state)) = (&target.0, camera, last_state.as_ref()) else {
@@ -331,7 +371,7 @@ fn run_servo(
             .map(|t| t.bbox)
             .collect();
         seen = boxes.len();
-        servo.errors(&boxes, &camera, state)
+        servo.errors_with_unseen(&boxes, &goal.unseen_members_m, &camera, state)
     });
     if latest.is_some() {
         servo.tracks_seen = seen;
@@ -361,6 +401,7 @@ mod tests {
             integral_limit: 1.0,
             output_limit: limit,
             rate_limit_per_s: 4.0,
+            integral_band: 0.0,
         };
         ServoConfig {
             yaw: g(1.5, 0.0, 1.2),
@@ -432,6 +473,12 @@ mod tests {
         let mid_px = (box_of(&c, &cam, &v, near).center() + box_of(&c, &cam, &v, far).center()) * 0.5;
         let pixel_mean = cam.intersect_height(mid_px, v.position_m, v.attitude, 1.3).unwrap();
         assert!(pixel_mean.y < 21.0, "{pixel_mean:?}");
+        // A member out of view (beside the drone, 6 m east) counts in the centre, not the area.
+        let seen = [box_of(&c, &cam, &v, near), box_of(&c, &cam, &v, far)];
+        let e2 = servo.errors_with_unseen(&seen, &[Vec2::new(6.0, 1.0)], &cam, &v).unwrap();
+        assert!((e2.target_m - Vec3::new(2.0, 17.0, 1.3)).length() < 0.1, "{e2:?}");
+        assert_eq!(e2.range_from_area_m, e.range_from_area_m);
+        assert!(servo.errors_with_unseen(&[], &[Vec2::new(6.0, 1.0)], &cam, &v).is_none(), "nothing seen");
         // Nothing to see, or a ray that never comes down: no errors.
         assert!(servo.errors(&[], &cam, &v).is_none());
         let up = PixelBox { x_min: 600.0, y_min: 0.0, x_max: 680.0, y_max: 2.0 };
