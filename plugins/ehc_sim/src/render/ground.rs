@@ -345,15 +345,56 @@ impl FarmMask {
         Self { origin_m: min, cell_m, inv_cell: 1.0 / cell_m, cols, rows, inside, area: area.clone() }
     }
 
-    /// The raster's value at ground point `(x, y)`: 0 outside, 1 inside, 2 on the boundary.
-    #[inline(always)]
-    pub fn cell(&self, x: f32, y: f32) -> u8 {
-        let c = (x - self.origin_m.x) * self.inv_cell;
-        let r = (y - self.origin_m.y) * self.inv_cell;
-        if c < 0.0 || r < 0.0 || c >= self.cols as f32 || r >= self.rows as f32 {
-            return 0;
+    /// Whether the box `lo..hi` (ENU metres) meets the raster's (and so may meet the area).
+    pub fn box_meets(&self, lo: Vec2, hi: Vec2) -> bool {
+        let max = self.origin_m + Vec2::new(self.cols as f32, self.rows as f32) * self.cell_m;
+        hi.x >= self.origin_m.x && hi.y >= self.origin_m.y && lo.x <= max.x && lo.y <= max.y
+    }
+
+    /// Where the line through `p0` and `p1` crosses the area's boundary, as fractions of the
+    /// way from `p0` to `p1` (any, also beyond them), ascending, in `out`. A line along a
+    /// polygon's edge reports the edge's ends; a line through a vertex may report it twice.
+    pub fn crossings(&self, p0: Vec2, p1: Vec2, out: &mut Vec<f32>) {
+        out.clear();
+        let (o, d) = (p0.as_dvec2(), (p1 - p0).as_dvec2());
+        let d2 = d.length_squared();
+        if d2 == 0.0 {
+            return;
         }
-        self.inside[(r as u32 * self.cols + c as u32) as usize]
+        match &self.area {
+            ProtectedArea::Circle { center_m, radius_m } => {
+                // |o + t·d − c|² = r²
+                let f = o - Vec2::from_array(*center_m).as_dvec2();
+                let (b, c) = (f.dot(d), f.length_squared() - f64::from(*radius_m).powi(2));
+                let disc = b * b - d2 * c;
+                if disc >= 0.0 {
+                    let s = disc.sqrt();
+                    out.extend([((-b - s) / d2) as f32, ((-b + s) / d2) as f32]);
+                }
+            }
+            ProtectedArea::Polygon { vertices_m } => {
+                let n = vertices_m.len();
+                for i in 0..n {
+                    let a = Vec2::from_array(vertices_m[i]).as_dvec2();
+                    let e = Vec2::from_array(vertices_m[(i + 1) % n]).as_dvec2() - a;
+                    let (ao, denom) = (a - o, d.perp_dot(e));
+                    if denom.abs() <= 1e-9 * (d2 * e.length_squared()).sqrt() {
+                        // Parallel: an edge on the line (within a centimetre) crosses all along.
+                        if ao.perp_dot(d).abs() <= 0.01 * d2.sqrt() {
+                            out.extend([(ao.dot(d) / d2) as f32, ((ao + e).dot(d) / d2) as f32]);
+                        }
+                        continue;
+                    }
+                    // o + t·d = a + s·e; a vertex counts for both its edges (a centimetre's pad).
+                    let (t, s) = (ao.perp_dot(e) / denom, ao.perp_dot(d) / denom);
+                    let pad = 0.01 / e.length();
+                    if (-pad..=1.0 + pad).contains(&s) {
+                        out.push(t as f32);
+                    }
+                }
+            }
+        }
+        out.sort_by(f32::total_cmp);
     }
 
     /// Whether ground point `(x, y)` is inside.
@@ -495,7 +536,34 @@ impl GroundTexture {
     /// The modulation gain at ground point `(x, y)`, bilinear.
     #[inline(always)]
     pub fn macro_at(&self, x: f32, y: f32) -> f32 {
-        let (u, v) = (x / self.macro_cell_m, y / self.macro_cell_m);
+        let inv = 1.0 / self.macro_cell_m;
+        self.macro_lerp(x * inv, y * inv)
+    }
+
+    /// The modulation gain at each ground point (`xs[k]`, `ys[k]`) into `out[k]`, in fixed
+    /// point (1.0 = 65536). `SIMD`: eight at a time by the AVX2 loop (the same values; only in a
+    /// caller compiled for AVX2, on a CPU with it).
+    #[inline(always)]
+    pub(crate) fn macro_gains<const SIMD: bool>(&self, xs: &[f32], ys: &[f32], out: &mut [i32]) {
+        assert!(xs.len() == out.len() && ys.len() == out.len());
+        let inv = 1.0 / self.macro_cell_m;
+        #[allow(unused_mut)]
+        let mut first = 0;
+        #[cfg(target_arch = "x86_64")]
+        if SIMD {
+            // SAFETY: `SIMD` is true only in callers compiled for AVX2 and run where the CPU has
+            // it; the table is `macro_side²` long and the slices of one length (asserted).
+            first =
+                unsafe { super::simd::macro_gains_avx2(&self.macro_gain, self.macro_side, inv, xs, ys, out) };
+        }
+        for k in first..out.len() {
+            out[k] = (self.macro_lerp(xs[k] * inv, ys[k] * inv) * 65536.0) as i32;
+        }
+    }
+
+    /// The modulation at `(u, v)` in cells, bilinear ([`super::simd`]'s loop computes the same).
+    #[inline(always)]
+    fn macro_lerp(&self, u: f32, v: f32) -> f32 {
         let (fu, fv) = (floor_i32(u), floor_i32(v));
         let (wu, wv) = (u - fu as f32, v - fv as f32);
         let m = self.macro_side as i32 - 1;

@@ -3,15 +3,18 @@
 //! and a camera pose; it returns the RGB8 frame and each visible elephant's box.
 //!
 //! A frame is made in four passes, all deterministic for a (seed, frame id):
-//! 1. **Ground** ([`ground`]): the ground is the plane z = 0, so along an image row the ground
-//!    point is a projective function of the column: it is computed exactly (one ray–plane
-//!    division) every 16 pixels and interpolated linearly between, in 16.16 fixed-point texture
-//!    coordinates (perspective-correct span interpolation, error bounded per row, see `SPAN`);
-//!    the texture level is chosen per row from the ground-sample distance (no shimmer), the
-//!    bilinear sample and the low-frequency modulation that hides the texture's tiling are
-//!    integer arithmetic on packed texels; crops where the point is inside the protected area;
-//!    sky where a ray misses the ground (those rows, and rows too near the horizon for the
-//!    interpolation, per pixel). The scene is one packed `u32` per pixel.
+//! 1. **Ground** (`ground_pass`, over the textures of [`ground`]): the ground is the plane
+//!    z = 0, so along an image row the ground point is a projective function of the column: it
+//!    is computed exactly (one ray–plane division) every 16 pixels and interpolated linearly
+//!    between, in 16.16 fixed-point texture coordinates (perspective-correct span
+//!    interpolation, error bounded per row). Each row is prepared first: its texture level from
+//!    the ground-sample distance (no shimmer), the span ends' texture coordinates and
+//!    low-frequency modulation gain (which hides the texture's tiling), and each span's texture
+//!    (crops inside the protected area, from where the row's ground segment crosses its
+//!    boundary; spans with a crossing test each pixel). Per pixel there is then only the
+//!    bilinear sample, integer arithmetic on packed texels. Sky where a ray misses the ground
+//!    (those rows, and rows too near the horizon for the interpolation, per pixel). The scene is
+//!    one packed `u32` per pixel.
 //! 2. **Shadows**: each elephant's torso and head shadow the ground along the sun direction,
 //!    drawn over the screen box of their ground shadows only.
 //! 3. **Elephants** ([`elephant`]): ray–ellipsoid tests inside each body part's projected box,
@@ -20,8 +23,8 @@
 //! 4. **Sensor** ([`sensor`]): auto exposure, shot and read noise, gain, 8-bit output, through
 //!    one table lookup per channel.
 //!
-//! The ground span and the sensor have AVX2 loops, chosen at run time, that give the same
-//! frames bit for bit as the scalar ones (`simd_and_scalar_agree`).
+//! The ground span, the row's modulation gains and the sensor have AVX2 loops, chosen at run
+//! time, that give the same frames bit for bit as the scalar ones (`simd_and_scalar_agree`).
 //!
 //! Ground truth ([`GtBox`]): an elephant's box is the bounding box of its pixels in the id buffer
 //! (its visible extent, clipped to the frame); its visibility is the number of those pixels over
@@ -40,6 +43,7 @@
 //! ```
 pub mod elephant;
 pub mod ground;
+mod ground_pass;
 pub mod sensor;
 mod simd;
 
@@ -51,7 +55,8 @@ use ehc_core::world::WorldConfig;
 
 use crate::camera::{CameraConfig, CameraPose, Lighting, PinholeCamera};
 use elephant::{BodyPart, Ellipsoid, body_parts, swing_for_speed};
-use ground::{GroundTexture, Level, MipTexture, floor_i32, pack, scale_packed};
+use ground::{GroundTexture, pack, scale_packed};
+use ground_pass::GroundPass;
 use sensor::Sensor;
 
 /// One elephant as the camera needs it.
@@ -198,9 +203,8 @@ pub struct SceneRenderer {
     skin: Vec<f32>,
     /// The scene before the sensor: packed RGB codes at daylight exposure, one per pixel.
     scene: Vec<u32>,
-    /// Scratch of the ground pass: one row's span ends and their modulation gains.
-    span_ends: Vec<Vec2>,
-    span_gains: Vec<f32>,
+    /// The ground pass and its scratch.
+    ground_pass: GroundPass,
     /// Run the AVX2 loops (where the CPU has them; the same frames as the scalar loops).
     simd: bool,
     /// Z-buffer and id buffer: infinity and 0 but in the boxes of `dirty` (pixel columns
@@ -254,8 +258,7 @@ impl SceneRenderer {
             half_extents_m: Vec3::from_array(elephant_half_extents_m),
             skin,
             scene: vec![0; n],
-            span_ends: Vec::new(),
-            span_gains: Vec::new(),
+            ground_pass: GroundPass::default(),
             simd: simd::available(),
             depth: vec![f32::INFINITY; n],
             ids: vec![0; n],
@@ -304,7 +307,7 @@ impl SceneRenderer {
     ) -> Vec<GtBox> {
         assert_eq!(rgb.len(), self.scene.len() * 3, "rgb buffer of the wrong size");
         let light = &scene.lighting;
-        self.draw_ground(pose);
+        self.ground_pass.draw(&self.camera, pose, &self.ground, &mut self.scene, self.simd);
         let mut elephants: Vec<ElephantPose> = scene.elephants.to_vec();
         elephants.sort_by_key(|e| e.id);
         let bodies: Vec<Vec<PlacedPart>> = elephants.iter().map(|e| self.place(pose, e)).collect();
@@ -336,128 +339,6 @@ impl SceneRenderer {
     /// World ray (camera z = 1) through the centre of pixel `(i, j)`.
     fn ray(&self, r: &Mat3, i: f32, j: f32) -> Vec3 {
         *r * self.camera.ray_camera(Vec2::new(i + 0.5, j + 0.5))
-    }
-
-    fn draw_ground(&mut self, pose: &CameraPose) {
-        #[cfg(target_arch = "x86_64")]
-        if self.simd {
-            // SAFETY: `simd` is set only where the CPU has AVX2.
-            unsafe { self.draw_ground_avx2(pose) };
-            return;
-        }
-        self.draw_ground_with::<false>(pose);
-    }
-
-    /// The ground pass compiled for AVX2, its spans' loop inlined.
-    ///
-    /// # Safety
-    /// The CPU must have AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn draw_ground_avx2(&mut self, pose: &CameraPose) {
-        self.draw_ground_with::<true>(pose);
-    }
-
-    #[inline(always)]
-    fn draw_ground_with<const SIMD: bool>(&mut self, pose: &CameraPose) {
-        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
-        let r = Mat3::from_quat(pose.rotation);
-        let step = r.x_axis / self.camera.focal_px;
-        let c = pose.position_m;
-        let g = &*self.ground;
-        let hit = |d: Vec3| -> Option<Vec2> {
-            (d.z < -1e-6 && c.z > 0.0).then(|| {
-                let t = -c.z / d.z;
-                Vec2::new(c.x + t * d.x, c.y + t * d.y)
-            })
-        };
-        let farm = &g.farm;
-        let farm_max = farm.origin_m + Vec2::new(farm.cols as f32, farm.rows as f32) * farm.cell_m;
-        let spans = w.div_ceil(SPAN);
-        let mut ends = std::mem::take(&mut self.span_ends);
-        let mut gains = std::mem::take(&mut self.span_gains);
-        for j in 0..h {
-            let d0 = self.ray(&r, 0.0, j as f32);
-            let d1 = d0 + step * (w as f32 - 1.0);
-            let out = &mut self.scene[j * w..(j + 1) * w];
-            // The spans' ends reach a little past the row's last pixel. A row takes the span
-            // path when they all look down and interpolating between them is accurate (not
-            // near the horizon of a rolled camera).
-            let ground_row = hit(d0).is_some() && hit(d0 + step * (spans * SPAN) as f32).is_some();
-            // Ground-sample distance at the row's ends (its largest): one mip level per row.
-            let level =
-                if ground_row { ground_level(g, d0, c, step).max(ground_level(g, d1, c, step)) } else { 0 };
-            let texel = g.texel_m * (1u32 << level) as f32;
-            if ground_row {
-                row_span_ends(c, d0, step, spans, &mut ends);
-            }
-            if !ground_row || !spans_accurate(c, d0, step, &ends, texel) {
-                // The horizon is in this row: per pixel, ground or sky.
-                for (i, px) in out.iter_mut().enumerate() {
-                    let d = d0 + step * i as f32;
-                    *px = match hit(d) {
-                        Some(p) => {
-                            pack(sample_ground(g, p, ground_level(g, d, c, step), farm.contains(p.x, p.y)))
-                        }
-                        None => pack(sky(d)),
-                    };
-                }
-                continue;
-            }
-            let tex_scale = 1.0 / texel;
-            span_gains(g, &ends, &mut gains);
-            // A row of the image is a straight segment on the ground: test the farm only if
-            // the segment's box meets the farm's.
-            let (g0, g1) = (ends[0], ends[spans]);
-            let (lo, hi) = (g0.min(g1), g0.max(g1));
-            let near_farm = hi.x >= farm.origin_m.x
-                && hi.y >= farm.origin_m.y
-                && lo.x <= farm_max.x
-                && lo.y <= farm_max.y;
-            let savanna = g.savanna.level(level);
-            let crops = g.crops.level(level.min(g.crops.level_count() - 1));
-            for (k, px) in out.chunks_mut(SPAN).enumerate() {
-                let (a, b) = (ends[k], ends[k + 1]);
-                let (u, du) = span_fixed(a.x * tex_scale - 0.5, b.x * tex_scale - 0.5, savanna.mask());
-                let (v, dv) = span_fixed(a.y * tex_scale - 0.5, b.y * tex_scale - 0.5, savanna.mask());
-                let gain = (gains[k] * 65536.0) as i32;
-                let dgain = ((gains[k + 1] - gains[k]) * (65536.0 / SPAN as f32)) as i32;
-                // Crops or savanna, once per span when its ends and middle are well inside or
-                // outside (a boundary cannot cross half a span and come back: the farm is
-                // rasterised at ≥ 0.5 m and the cells near its edge are tested exactly).
-                let kind = if near_farm {
-                    let m = (a + b) * 0.5;
-                    match (farm.cell(a.x, a.y), farm.cell(m.x, m.y), farm.cell(b.x, b.y)) {
-                        (0, 0, 0) => 0,
-                        (1, 1, 1) => 1,
-                        _ => 2,
-                    }
-                } else {
-                    0
-                };
-                match kind {
-                    0 => fill_span::<SIMD>(px, &savanna, (u, du), (v, dv), (gain, dgain)),
-                    1 => fill_span::<SIMD>(px, &crops, (u, du), (v, dv), (gain, dgain)),
-                    _ => {
-                        // Across the boundary: the farm test per pixel (on the interpolated point).
-                        let dp = (b - a) / SPAN as f32;
-                        for (i, o) in px.iter_mut().enumerate() {
-                            let p = a + dp * i as f32;
-                            let tex = if farm.contains(p.x, p.y) { &crops } else { &savanna };
-                            let i = i as u32;
-                            let gain = (gain + dgain * i as i32).max(0) as u32 >> 8;
-                            *o = tex.sample(
-                                u.wrapping_add(du.wrapping_mul(i)),
-                                v.wrapping_add(dv.wrapping_mul(i)),
-                                gain.min(256),
-                            );
-                        }
-                    }
-                }
-            }
-        }
-        self.span_ends = ends;
-        self.span_gains = gains;
     }
 
     /// Each body part in camera terms, with its pixel box.
@@ -790,134 +671,6 @@ fn clip_box(x0: i32, x1: i32, y0: i32, y1: i32, w: i32, h: i32) -> (usize, usize
     (x0 as usize, x1.max(x0) as usize, y0 as usize, y1.max(y0) as usize)
 }
 
-/// Mip level for ground points along ray `d` from `c`: log2 of the ground-sample distance over
-/// the texel size (the larger of the along-row and across-row distance).
-fn ground_level(g: &GroundTexture, d: Vec3, c: Vec3, step: Vec3) -> usize {
-    let t = -c.z / d.z;
-    // Across the row: a pixel step moves the ray by |step|; perpendicular, by the same amount.
-    // The footprint is stretched by the obliquity 1/|cos(incidence)|.
-    let cos_inc = (-d.z / d.length()).max(0.05);
-    let gsd = t * step.length() / cos_inc;
-    let level = (gsd / g.texel_m).max(1.0).log2().round() as usize;
-    level.min(g.savanna.level_count() - 1)
-}
-
-/// Pixels per span of the ground pass: the ground point is exact (one ray–plane division) at
-/// each span's ends and linear in between. Along an image row the ground point is a projective
-/// function of the column, `p(i) = (a + b·i)/(c + d·i)`, whose denominator changes only with
-/// the camera's roll (`d` = the row's ray step along world z); linear interpolation over 16
-/// pixels is off by at most `SPAN²/8 · |p''|`: a row takes this path only where that stays
-/// within `SPAN_TOLERANCE` texels ([`spans_accurate`]), otherwise (near the horizon of a
-/// rolled camera) the per-pixel one; `span_interpolation_stays_on_the_exact_ground_point`
-/// checks every pixel against the exact intersection (in f64) over many poses: ≤ 0.03 texel.
-const SPAN: usize = 16;
-
-/// The exact ground points at the span ends `0, SPAN, 2·SPAN, … spans·SPAN` of the row whose
-/// pixel 0 looks along `d0` (pixel steps `step`) from `c`; every end must look down.
-fn row_span_ends(c: Vec3, d0: Vec3, step: Vec3, spans: usize, ends: &mut Vec<Vec2>) {
-    ends.clear();
-    ends.extend((0..=spans).map(|k| {
-        let d = d0 + step * (k * SPAN) as f32;
-        let t = -c.z / d.z;
-        Vec2::new(c.x + t * d.x, c.y + t * d.y)
-    }));
-}
-
-/// The low-frequency modulation (8 m cells) changes over metres: it is evaluated at span ends
-/// at most `MACRO_STEP_M` apart on the ground (and at most `MACRO_SPANS` spans apart) and
-/// interpolated linearly between; `span_interpolation_stays_on_the_exact_ground_point` bounds
-/// the error (below 1% of the gain).
-const MACRO_SPANS: usize = 4;
-const MACRO_STEP_M: f32 = 1.0;
-
-/// The modulation gain at each span end `ends`.
-fn span_gains(g: &GroundTexture, ends: &[Vec2], gains: &mut Vec<f32>) {
-    gains.clear();
-    let last = ends.len() - 1;
-    // Span ends are nearly evenly spaced on the ground (a row is a straight segment, its
-    // scale changing slowly along it): the widest span sets the step.
-    let widest = ends[0].distance(ends[1]).max(ends[last - 1].distance(ends[last]));
-    let every = ((MACRO_STEP_M / widest.max(1e-6)) as usize).clamp(1, MACRO_SPANS);
-    let mut k0 = 0;
-    let mut a = g.macro_at(ends[0].x, ends[0].y);
-    while k0 < last {
-        let k1 = (k0 + every).min(last);
-        let b = g.macro_at(ends[k1].x, ends[k1].y);
-        let n = (k1 - k0) as f32;
-        gains.extend((0..k1 - k0).map(|k| a + (b - a) * (k as f32 / n)));
-        (k0, a) = (k1, b);
-    }
-    gains.push(a);
-}
-
-/// Whether linear interpolation between a row's span ends `ends` stays within
-/// `SPAN_TOLERANCE` texels (of size `texel_m`) of the exact ground points. The error is largest
-/// in the middle of a span and grows toward the end whose ray is flattest (`1/d.z` is the
-/// non-linear part), so the first and last spans' middles are checked exactly.
-fn spans_accurate(c: Vec3, d0: Vec3, step: Vec3, ends: &[Vec2], texel_m: f32) -> bool {
-    let last = ends.len() - 1;
-    [0, last - 1].into_iter().all(|k| {
-        let d = d0 + step * (k * SPAN + SPAN / 2) as f32;
-        let t = -c.z / d.z;
-        let exact = Vec2::new(c.x + t * d.x, c.y + t * d.y);
-        t > 0.0 && exact.distance((ends[k] + ends[k + 1]) * 0.5) <= SPAN_TOLERANCE * texel_m
-    })
-}
-
-/// How far (texels of the level drawn) the interpolated ground point may be from the exact one.
-const SPAN_TOLERANCE: f32 = 0.02;
-
-/// A span's texture coordinate in 16.16 fixed point: its start (texels of the level, wrapped
-/// into the tile of side `mask + 1`) and its step per pixel, from its ends `u0`, `u1` (wrapping
-/// arithmetic: the sampler masks the integer part).
-fn span_fixed(u0: f32, u1: f32, mask: u32) -> (u32, u32) {
-    let base = (floor_i32(u0) & !(mask as i32)) as f32;
-    let start = ((u0 - base) * 65536.0) as u32;
-    let step = ((u1 - u0) * (65536.0 / SPAN as f32)) as i32;
-    (start, step as u32)
-}
-
-/// Fill `out` with bilinear samples of `tex` along a span: `(start, step)` of u, v (16.16, as
-/// [`span_fixed`]) and of the modulation gain (1.0 = 65536).
-///
-/// `SIMD`: full spans by the AVX2 loop (only in a caller compiled for AVX2, on a CPU with it).
-#[inline(always)]
-fn fill_span<const SIMD: bool>(
-    out: &mut [u32],
-    tex: &Level,
-    (mut u, du): (u32, u32),
-    (mut v, dv): (u32, u32),
-    gain: (i32, i32),
-) {
-    #[cfg(target_arch = "x86_64")]
-    if SIMD && let Ok(out) = <&mut [u32; SPAN]>::try_from(&mut *out) {
-        // SAFETY: `SIMD` is true only in `draw_ground_avx2`, called where the CPU has AVX2.
-        unsafe { simd::fill_span_avx2(out, tex, (u, du), (v, dv), gain) };
-        return;
-    }
-    let (mut g, dg) = gain;
-    for o in out {
-        *o = tex.sample(u, v, ((g.max(0) as u32) >> 8).min(256));
-        u = u.wrapping_add(du);
-        v = v.wrapping_add(dv);
-        g += dg;
-    }
-}
-
-fn sample_ground(g: &GroundTexture, p: Vec2, level: usize, in_farm: bool) -> [f32; 3] {
-    let (tex, level): (&MipTexture, usize) =
-        if in_farm { (&g.crops, level.min(g.crops.level_count() - 1)) } else { (&g.savanna, level) };
-    let s = 1.0 / (g.texel_m * (1u32 << level) as f32);
-    let gain = g.macro_at(p.x, p.y);
-    tex.bilinear(level, p.x * s, p.y * s).map(|v| v * gain)
-}
-
-/// Hazy tropical sky: pale at the horizon, bluer above (camera codes at daylight exposure).
-fn sky(d: Vec3) -> [f32; 3] {
-    let up = (d.z / d.length()).clamp(0.0, 1.0);
-    [200.0 - 90.0 * up, 210.0 - 60.0 * up, 220.0 - 10.0 * up]
-}
-
 /// Skin: fine wrinkles (stretched noise) over blotches of dust, gain around 1.
 fn skin_texture(seed: u64) -> Vec<f32> {
     let mut out = Vec::with_capacity(SKIN_SIDE * SKIN_SIDE);
@@ -961,89 +714,6 @@ mod tests {
             home_m: [-20.0, -15.0],
             protected_area: ProtectedArea::Circle { center_m: [0.0, 0.0], radius_m: 500.0 },
         }
-    }
-
-    /// The ground pass's span interpolation against the exact ray–plane intersection of every
-    /// pixel (in f64), over altitudes, gimbal pitches and body tilts well beyond a hover's: the
-    /// interpolated point stays within 0.01 texel of the level drawn, and the 16.16 texture
-    /// coordinates within 0.01 texel of it.
-    #[test]
-    fn span_interpolation_stays_on_the_exact_ground_point() {
-        let ground =
-            GroundTexture::bake(256, 0.05, &world().protected_area, &mut SeededRng::new(1).stream("g"));
-        let (mut worst_m, mut worst_fixed, mut worst_gain) = (0.0f64, 0.0f64, 0.0f32);
-        for (height, pitch, roll_deg, tilt_deg, yaw) in [
-            (25.0, -60.0, 0.0, 0.0, 0.0),
-            (25.0, -60.0, 8.0, -6.0, 0.7),
-            (15.0, -45.0, -12.0, 10.0, 2.0),
-            (5.0, -30.0, 15.0, 5.0, -1.2),
-            (60.0, -90.0, 10.0, 10.0, 3.0),
-            (3.0, -20.0, -20.0, 0.0, 0.3),
-        ] {
-            let c = config(1280, 720, pitch);
-            let camera = PinholeCamera::from_config(&c);
-            let attitude =
-                Quat::from_euler(EulerRot::ZYX, yaw, f32::to_radians(tilt_deg), f32::to_radians(roll_deg));
-            let pose = CameraPose::on_drone(&c, Vec3::new(480.0, -35.0, height), attitude);
-            let r = Mat3::from_quat(pose.rotation);
-            let step = r.x_axis / camera.focal_px;
-            let o = pose.position_m;
-            let (w, spans) = (camera.width as usize, (camera.width as usize).div_ceil(SPAN));
-            let (mut ends, mut gains) = (Vec::new(), Vec::new());
-            let mut rows = 0;
-            for j in 0..camera.height {
-                let d0 = r * camera.ray_camera(Vec2::new(0.5, j as f32 + 0.5));
-                let last = d0 + step * (spans * SPAN) as f32;
-                if !(d0.z < -1e-6 && last.z < -1e-6) {
-                    continue; // the per-pixel path (horizon rows)
-                }
-                let d1 = d0 + step * (w as f32 - 1.0);
-                let level = ground_level(&ground, d0, o, step).max(ground_level(&ground, d1, o, step));
-                let texel = f64::from(ground.texel_m) * f64::from(1u32 << level);
-                let tex_scale = 1.0 / (ground.texel_m * (1u32 << level) as f32);
-                let side = f64::from(ground.savanna.side >> level);
-                let mask = (ground.savanna.side >> level) - 1;
-                row_span_ends(o, d0, step, spans, &mut ends);
-                if !spans_accurate(o, d0, step, &ends, texel as f32) {
-                    continue; // the per-pixel path
-                }
-                span_gains(&ground, &ends, &mut gains);
-                rows += 1;
-                for (p, gain) in ends.iter().zip(&gains) {
-                    let exact = ground.macro_at(p.x, p.y);
-                    worst_gain = worst_gain.max((gain - exact).abs() / exact);
-                }
-                for i in 0..w {
-                    // Exact, in f64, from the camera model itself.
-                    let cam = camera.ray_camera(Vec2::new(i as f32 + 0.5, j as f32 + 0.5)).as_dvec3();
-                    let d = r.as_dmat3() * cam;
-                    let t = -f64::from(o.z) / d.z;
-                    let exact = (f64::from(o.x) + t * d.x, f64::from(o.y) + t * d.y);
-                    let (k, f) = (i / SPAN, (i % SPAN) as f64 / SPAN as f64);
-                    let (a, b) = (ends[k].as_dvec2(), ends[k + 1].as_dvec2());
-                    let p = a + (b - a) * f;
-                    let err = (p.x - exact.0).hypot(p.y - exact.1) / texel;
-                    worst_m = worst_m.max(err);
-                    // The fixed-point coordinates the sampler gets, against the interpolation.
-                    let (a, b) = (ends[k], ends[k + 1]);
-                    let (u0, du) = span_fixed(a.x * tex_scale - 0.5, b.x * tex_scale - 0.5, mask);
-                    let u = f64::from(u0.wrapping_add(du.wrapping_mul((i % SPAN) as u32))) / 65536.0;
-                    let want = (p.x / texel - 0.5).rem_euclid(side);
-                    let e = (u.rem_euclid(side) - want).abs();
-                    worst_fixed = worst_fixed.max(e.min(side - e));
-                }
-            }
-            println!("pose ({height} m, {pitch}°, roll {roll_deg}°): {rows} rows by spans");
-            assert!(rows > 0, "pose ({height}, {pitch}) sees no ground");
-        }
-        println!(
-            "span interpolation: {worst_m:.5} texel; fixed point: {worst_fixed:.5} texel; \
-             modulation {:.3}%",
-            worst_gain * 100.0
-        );
-        assert!(worst_gain < 0.01, "modulation interpolated {}% off", worst_gain * 100.0);
-        assert!(worst_m < 0.03, "span interpolation off by {worst_m} texel");
-        assert!(worst_fixed < 0.01, "fixed-point coordinates off by {worst_fixed} texel");
     }
 
     /// The AVX2 loops give the same frame as the scalar ones, bit for bit (noise, shadows,

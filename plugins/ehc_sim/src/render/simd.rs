@@ -1,5 +1,5 @@
-//! AVX2 twins of the renderer's two per-pixel loops (the ground span and the sensor), chosen at
-//! run time where the CPU has AVX2 ([`available`]); everywhere else the scalar loops run. Each
+//! AVX2 twins of the renderer's per-pixel loops (the ground span and the sensor) and of the ground
+//! pass's per-row modulation gains, chosen at run time where the CPU has AVX2 ([`available`]); everywhere else the scalar loops run. Each
 //! twin computes exactly what its scalar loop does, in the same integer arithmetic, so a frame
 //! is the same bit for bit on any machine (`simd_and_scalar_agree` checks it).
 //!
@@ -21,7 +21,7 @@ pub fn available() -> bool {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub use x86::{expose_avx2, fill_span_avx2};
+pub use x86::{expose_avx2, fill_span_avx2, macro_gains_avx2};
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
@@ -30,7 +30,7 @@ mod x86 {
     use super::super::ground::Level;
     use super::super::sensor::LEVELS;
 
-    /// [`super::super::fill_span`] over 16 pixels: 16.16 texture coordinates `(start, step)`
+    /// [`super::super::ground_pass`]'s `fill_span` over 16 pixels: 16.16 texture coordinates `(start, step)`
     /// and the modulation gain's (1.0 = 65536).
     ///
     /// # Safety
@@ -175,6 +175,64 @@ mod x86 {
             i += 8;
         }
         i
+    }
+
+    /// [`super::super::ground::GroundTexture::macro_gains`]'s loop, 8 points at a time while 8
+    /// remain: the bilinear modulation of `table` (`side²`, `side` a power of two) at
+    /// `(xs, ys) · inv` cells, times 65536, into `out`; returns the first point it left.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2; `table.len() == side²`, `side` a power of two.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn macro_gains_avx2(
+        table: &[f32],
+        side: u32,
+        inv: f32,
+        xs: &[f32],
+        ys: &[f32],
+        out: &mut [i32],
+    ) -> usize {
+        debug_assert!(side.is_power_of_two() && table.len() == (side * side) as usize);
+        let n = out.len().min(xs.len()).min(ys.len());
+        let (m, one) = (_mm256_set1_epi32(side as i32 - 1), _mm256_set1_epi32(1));
+        let shift = _mm_cvtsi32_si128(side.trailing_zeros() as i32);
+        let (inv, scale) = (_mm256_set1_ps(inv), _mm256_set1_ps(65536.0));
+        let mut k = 0;
+        while k + 8 <= n {
+            // SAFETY: 8 elements from k are in xs, ys and out (k + 8 ≤ n).
+            let (u, v) = unsafe {
+                (
+                    _mm256_mul_ps(_mm256_loadu_ps(xs.as_ptr().add(k)), inv),
+                    _mm256_mul_ps(_mm256_loadu_ps(ys.as_ptr().add(k)), inv),
+                )
+            };
+            let (fu, fv) = (_mm256_floor_ps(u), _mm256_floor_ps(v));
+            let (wu, wv) = (_mm256_sub_ps(u, fu), _mm256_sub_ps(v, fv));
+            let x0 = _mm256_and_si256(_mm256_cvttps_epi32(fu), m);
+            let y0 = _mm256_and_si256(_mm256_cvttps_epi32(fv), m);
+            let (x1, y1) = (
+                _mm256_and_si256(_mm256_add_epi32(x0, one), m),
+                _mm256_and_si256(_mm256_add_epi32(y0, one), m),
+            );
+            // SAFETY: x, y masked below `side`: the index is below side² = table.len().
+            let at = |x: __m256i, y: __m256i| unsafe {
+                _mm256_i32gather_ps::<4>(table.as_ptr(), _mm256_add_epi32(_mm256_sll_epi32(y, shift), x))
+            };
+            let (g00, g10, g01, g11) = (at(x0, y0), at(x1, y0), at(x0, y1), at(x1, y1));
+            let top = _mm256_add_ps(g00, _mm256_mul_ps(_mm256_sub_ps(g10, g00), wu));
+            let bottom = _mm256_add_ps(g01, _mm256_mul_ps(_mm256_sub_ps(g11, g01), wu));
+            let gain = _mm256_add_ps(top, _mm256_mul_ps(_mm256_sub_ps(bottom, top), wv));
+            // SAFETY: as the loads.
+            unsafe {
+                _mm256_storeu_si256(
+                    out.as_mut_ptr().add(k) as *mut __m256i,
+                    _mm256_cvttps_epi32(_mm256_mul_ps(gain, scale)),
+                )
+            };
+            k += 8;
+        }
+        k
     }
 
     /// [`super::super::sensor::hash32`] on 8 lanes.
