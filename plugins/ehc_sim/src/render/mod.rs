@@ -55,7 +55,7 @@ use ehc_core::world::WorldConfig;
 
 use crate::camera::{CameraConfig, CameraPose, Lighting, PinholeCamera};
 use elephant::{BodyPart, Ellipsoid, body_parts, swing_for_speed};
-use ground::{GroundTexture, pack, scale_packed};
+use ground::{GroundTexture, scale_packed};
 use ground_pass::GroundPass;
 use sensor::Sensor;
 
@@ -194,6 +194,15 @@ struct ShadowCaster {
     inv_qa: f32,
 }
 
+/// An elephant's shadow: its casters and the pixel box (half-open, in the frame) it may darken.
+struct Shadow {
+    casters: [ShadowCaster; 2],
+    x0: i32,
+    x1: i32,
+    y0: i32,
+    y1: i32,
+}
+
 /// Renders frames of one world for one camera. Build once per run (the ground is baked here).
 pub struct SceneRenderer {
     camera: PinholeCamera,
@@ -313,11 +322,13 @@ impl SceneRenderer {
         let bodies: Vec<Vec<PlacedPart>> = elephants.iter().map(|e| self.place(pose, e)).collect();
         if light.sun_dir.z > 0.03 && light.direct > 0.0 {
             for e in &elephants {
-                self.draw_shadow(pose, e, light);
+                if let Some(shadow) = self.shadow(pose, e, light) {
+                    self.draw_shadow(pose, &shadow, light);
+                }
             }
         }
-        // Reset the z-buffer and the id buffer where the last frame drew into them.
         let w = self.camera.width as usize;
+        // Reset the z-buffer and the id buffer where the last frame drew into them.
         for (x0, x1, y0, y1) in self.dirty.drain(..) {
             for y in y0..y1 {
                 self.depth[y * w + x0..y * w + x1].fill(f32::INFINITY);
@@ -434,25 +445,22 @@ impl SceneRenderer {
         let (f, pp) = (self.camera.focal_px, self.camera.principal_px);
         for (k, p) in parts.iter().enumerate() {
             let step = p.to_unit.x_axis / f;
+            let a = (p.x0 as f32 + 0.5 - pp.x) / f;
+            let (from, to) = ((p.x0 - x0) as usize, (p.x1 - x0) as usize);
             for y in p.y0..p.y1 {
                 let b = (y as f32 + 0.5 - pp.y) / f;
-                let a = (p.x0 as f32 + 0.5 - pp.x) / f;
-                let mut d = p.to_unit * Vec3::new(a, b, 1.0);
+                let d0 = p.to_unit * Vec3::new(a, b, 1.0);
                 let row = (y - y0) as usize * bw;
-                for x in p.x0..p.x1 {
-                    let qa = d.length_squared();
-                    let qb = p.origin.dot(d);
-                    let disc = qb * qb - qa * p.c;
-                    if disc >= 0.0 {
-                        let t = (-qb - disc.sqrt()) / qa;
-                        let i = row + (x - x0) as usize;
-                        if t > 0.0 && t < self.own_depth[i] {
-                            self.own_depth[i] = t;
-                            self.own_part[i] = k as u8;
-                        }
-                    }
-                    d += step;
+                let depth = &mut self.own_depth[row + from..row + to];
+                let part = &mut self.own_part[row + from..row + to];
+                let ray = RowRays { d0, step, origin: p.origin, c: p.c };
+                #[cfg(target_arch = "x86_64")]
+                if self.simd {
+                    // SAFETY: `simd` is set only where the CPU has AVX2.
+                    unsafe { ray.nearest_avx2(k as u8, depth, part) };
+                    continue;
                 }
+                ray.nearest(k as u8, depth, part);
             }
         }
         // Resolve against the other elephants and shade the winners.
@@ -487,8 +495,10 @@ impl SceneRenderer {
                 let shade = (direct + sky) / horizontal;
                 let q = p.body_center + p.body * s;
                 let skin = self.skin_at(q.x + 0.6 * q.y, q.z + 0.6 * q.y);
-                let albedo = p.part.albedo();
-                self.scene[pi] = pack(albedo.map(|a| (a * skin * shade).floor()));
+                // Codes rounded down (truncation: the value is not negative).
+                let code = |a: f32| (a * skin * shade).clamp(0.0, 255.0) as u32;
+                let [r, g, b] = p.part.albedo();
+                self.scene[pi] = code(r) | code(g) << 8 | code(b) << 16;
             }
         }
         count
@@ -501,8 +511,9 @@ impl SceneRenderer {
         self.skin[y as usize * SKIN_SIDE + x as usize]
     }
 
-    /// Darken the ground where the sun's rays pass through the torso or head.
-    fn draw_shadow(&mut self, pose: &CameraPose, e: &ElephantPose, light: &Lighting) {
+    /// Elephant `e`'s shadow casters (torso and head) and the pixel box of their shadow on the
+    /// ground (none near the camera's plane).
+    fn shadow(&self, pose: &CameraPose, e: &ElephantPose, light: &Lighting) -> Option<Shadow> {
         let world_from_body = Mat3::from_rotation_z(e.yaw_rad);
         let sun = light.sun_dir;
         // The oblique projection along the sun onto z = 0 (linear part): a caster's shadow is
@@ -510,7 +521,7 @@ impl SceneRenderer {
         // norms of the projected axes.
         let along = |x: Vec3| Vec2::new(x.x - x.z / sun.z * sun.x, x.y - x.z / sun.z * sun.y);
         let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
-        let casters: Vec<ShadowCaster> =
+        let casters: [ShadowCaster; 2] =
             body_parts(self.half_extents_m, e.gait_phase_rad, swing_for_speed(e.speed_m_s))
                 .into_iter()
                 .take(2) // torso and head
@@ -535,7 +546,9 @@ impl SceneRenderer {
                         inv_qa: 1.0 / dir.length_squared(),
                     }
                 })
-                .collect();
+                .collect::<Vec<_>>()
+                .try_into()
+                .ok()?;
         let (w, h) = (self.camera.width as i32, self.camera.height as i32);
         let (mut px_lo, mut px_hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
         for g in [lo, Vec2::new(hi.x, lo.y), Vec2::new(lo.x, hi.y), hi] {
@@ -544,45 +557,36 @@ impl SceneRenderer {
                     px_lo = px_lo.min(px);
                     px_hi = px_hi.max(px);
                 }
-                None => return, // near the camera's plane: skip the blob
+                None => return None, // near the camera's plane: skip the blob
             }
         }
-        let x0 = (px_lo.x.floor() as i32).clamp(0, w);
-        let x1 = (px_hi.x.ceil() as i32 + 1).clamp(0, w);
-        let y0 = (px_lo.y.floor() as i32).clamp(0, h);
-        let y1 = (px_hi.y.ceil() as i32 + 1).clamp(0, h);
+        Some(Shadow {
+            casters,
+            x0: (px_lo.x.floor() as i32).clamp(0, w),
+            x1: (px_hi.x.ceil() as i32 + 1).clamp(0, w),
+            y0: (px_lo.y.floor() as i32).clamp(0, h),
+            y1: (px_hi.y.ceil() as i32 + 1).clamp(0, h),
+        })
+    }
+
+    /// Darken the ground where the sun's rays pass through the casters of `shadow`.
+    fn draw_shadow(&mut self, pose: &CameraPose, shadow: &Shadow, light: &Lighting) {
+        let Shadow { ref casters, x0, x1, y0, y1 } = *shadow;
+        let w = self.camera.width as i32;
         let r = Mat3::from_quat(pose.rotation);
         let step = r.x_axis / self.camera.focal_px;
         let c = pose.position_m;
         let shadowed = light.sky / light.horizontal().max(1e-9);
         for y in y0..y1 {
-            let mut d = self.ray(&r, x0 as f32, y as f32);
-            let row = &mut self.scene[(y * w) as usize..((y + 1) * w) as usize];
-            for px in &mut row[x0 as usize..x1 as usize] {
-                let dz = d.z;
-                let (dx, dy) = (d.x, d.y);
-                d += step;
-                if dz >= -1e-6 {
-                    continue;
-                }
-                let t = -c.z / dz;
-                let (gx, gy) = (c.x + t * dx, c.y + t * dy);
-                // How deep inside the shadow: the ray toward the sun against each caster.
-                let mut depth = 0.0f32;
-                for k in &casters {
-                    let o = k.o0 + k.ox * gx + k.oy * gy;
-                    let qb = o.dot(k.dir);
-                    // The squared distance of the ray from the centre.
-                    let miss2 = o.length_squared() - qb * qb * k.inv_qa;
-                    if qb < 0.0 {
-                        depth = depth.max(((1.0 - miss2) * 4.0).clamp(0.0, 1.0));
-                    }
-                }
-                if depth > 0.0 {
-                    let k = 1.0 - depth * (1.0 - shadowed);
-                    *px = scale_packed(*px, (k * 256.0) as u32);
-                }
+            let ray = ShadowRow { d0: self.ray(&r, x0 as f32, y as f32), step, c, casters, shadowed };
+            let row = &mut self.scene[(y * w + x0) as usize..(y * w + x1) as usize];
+            #[cfg(target_arch = "x86_64")]
+            if self.simd {
+                // SAFETY: `simd` is set only where the CPU has AVX2.
+                unsafe { ray.darken_avx2(row) };
+                continue;
             }
+            ray.darken(row);
         }
     }
 
@@ -661,6 +665,90 @@ impl SceneRenderer {
         sorted.sort_unstable();
         let k = *self.ids.get((y * self.camera.width + x) as usize)?;
         (k > 0).then(|| sorted[k as usize - 1])
+    }
+}
+
+/// One row of a shadow: pixel `i`'s ray `d0 + i·step` from `c` to the ground, and from there
+/// toward the sun against the casters (ground in full shadow: `shadowed` of its light).
+struct ShadowRow<'a> {
+    d0: Vec3,
+    step: Vec3,
+    c: Vec3,
+    casters: &'a [ShadowCaster; 2],
+    shadowed: f32,
+}
+
+impl ShadowRow<'_> {
+    /// Darken the row's pixels in the shadow, by how deep in it the sun's ray passes through
+    /// a caster. Branch-free (selects), so that it vectorises.
+    #[inline(always)]
+    fn darken(&self, row: &mut [u32]) {
+        let c = self.c;
+        for (i, px) in row.iter_mut().enumerate() {
+            let d = self.d0 + self.step * (i as i32) as f32;
+            let t = -c.z / d.z;
+            let (gx, gy) = (c.x + t * d.x, c.y + t * d.y);
+            let mut depth = 0.0f32;
+            for k in self.casters {
+                let o = k.o0 + k.ox * gx + k.oy * gy;
+                let qb = o.dot(k.dir);
+                // The squared distance of the ray from the centre.
+                let miss2 = o.length_squared() - qb * qb * k.inv_qa;
+                let inside = ((1.0 - miss2) * 4.0).clamp(0.0, 1.0);
+                depth = if qb < 0.0 { depth.max(inside) } else { depth };
+            }
+            let dark = scale_packed(*px, ((1.0 - depth * (1.0 - self.shadowed)) * 256.0) as i32 as u32);
+            *px = if d.z < -1e-6 && depth > 0.0 { dark } else { *px };
+        }
+    }
+
+    /// [`darken`](Self::darken) compiled for AVX2 (vectorised by LLVM; the same results).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn darken_avx2(&self, row: &mut [u32]) {
+        self.darken(row);
+    }
+}
+
+/// The rays of a run of pixels against one body part, in its unit-sphere space: pixel `i`'s ray
+/// is `d0 + i·step` from `origin` (`c = |origin|² − 1`).
+struct RowRays {
+    d0: Vec3,
+    step: Vec3,
+    origin: Vec3,
+    c: f32,
+}
+
+impl RowRays {
+    /// Where the ray of pixel `i` meets the sphere in front nearer than `depth[i]`: its
+    /// distance into `depth[i]` and `k` into `part[i]`. Branch-free (selects), so that it
+    /// vectorises.
+    #[inline(always)]
+    fn nearest(&self, k: u8, depth: &mut [f32], part: &mut [u8]) {
+        for (i, (depth, part)) in depth.iter_mut().zip(part).enumerate() {
+            let d = self.d0 + self.step * (i as i32) as f32;
+            let qa = d.length_squared();
+            let qb = self.origin.dot(d);
+            let disc = qb * qb - qa * self.c;
+            let t = (-qb - disc.max(0.0).sqrt()) / qa;
+            let nearer = disc >= 0.0 && t > 0.0 && t < *depth;
+            *depth = if nearer { t } else { *depth };
+            *part = if nearer { k } else { *part };
+        }
+    }
+
+    /// [`nearest`](Self::nearest) compiled for AVX2 (LLVM vectorises it eight pixels at a time,
+    /// the same IEEE operations per pixel: the same results).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn nearest_avx2(&self, k: u8, depth: &mut [f32], part: &mut [u8]) {
+        self.nearest(k, depth, part);
     }
 }
 

@@ -59,40 +59,50 @@ mod x86 {
         );
         let mask = _mm256_set1_epi32(tex.mask as i32);
         let one = _mm256_set1_epi32(1);
-        let byte = _mm256_set1_epi32(0xFF);
         let max_gain = _mm256_set1_epi32(256);
         let rb_mask = _mm256_set1_epi32(0x00FF_00FF);
         let g_mask = _mm256_set1_epi32(0xFF00_FF00u32 as i32);
-        let spread = tex.spread.as_ptr() as *const i32;
+        // Byte 1 of each lane (a 16.16 coordinate's fraction, 8 bits) into bytes 0 and 2; and
+        // a texel's bytes 1 and 3 (green and 0) into bytes 0 and 2.
+        let frac_bytes = _mm256_setr_epi8(
+            1, -1, 1, -1, 5, -1, 5, -1, 9, -1, 9, -1, 13, -1, 13, -1, 1, -1, 1, -1, 5, -1, 5, -1, 9, -1, 9,
+            -1, 13, -1, 13, -1,
+        );
+        let odd_bytes = _mm256_setr_epi8(
+            1, -1, 3, -1, 5, -1, 7, -1, 9, -1, 11, -1, 13, -1, 15, -1, 1, -1, 3, -1, 5, -1, 7, -1, 9, -1, 11,
+            -1, 13, -1, 15, -1,
+        );
         let odd = _mm256_set1_epi32(0xAAAA_AAAAu32 as i32);
         let spread_mask = _mm256_set1_epi32(tex.spread[tex.mask as usize] as i32);
         let texels = tex.tex.as_ptr() as *const i32;
         for half in 0..2 {
             let x0 = _mm256_and_si256(_mm256_srli_epi32::<16>(uu), mask);
             let y0 = _mm256_and_si256(_mm256_srli_epi32::<16>(vv), mask);
-            let wu = _mm256_and_si256(_mm256_srli_epi32::<8>(uu), byte);
-            let wv = _mm256_and_si256(_mm256_srli_epi32::<8>(vv), byte);
+            // The bilinear weights as `bilinear_weights`, each in both 16-bit halves of its lane
+            // (for red and blue, or green and 0, in one multiply). Products below 2¹⁶: 16-bit
+            // multiplies are exact.
+            let (wu, wv) = (_mm256_shuffle_epi8(uu, frac_bytes), _mm256_shuffle_epi8(vv, frac_bytes));
             let gain = _mm256_min_epu32(
                 _mm256_srli_epi32::<8>(_mm256_max_epi32(gg, _mm256_setzero_si256())),
                 max_gain,
             );
-            // Products below 2¹⁶ in lanes whose upper halves are 0: 16-bit multiplies are exact.
-            let bottom = _mm256_srli_epi32::<8>(_mm256_mullo_epi16(wv, gain));
-            let top = _mm256_sub_epi32(gain, bottom);
-            let w10 = _mm256_srli_epi32::<8>(_mm256_mullo_epi16(wu, top));
-            let w11 = _mm256_srli_epi32::<8>(_mm256_mullo_epi16(wu, bottom));
-            let w00 = _mm256_sub_epi32(top, w10);
-            let w01 = _mm256_sub_epi32(bottom, w11);
-            // SAFETY: as the scalar sampler: coordinates masked to the level's side, so the
-            // spread and texel indices are in bounds.
-            let (sx0, sy0) =
-                unsafe { (_mm256_i32gather_epi32::<4>(spread, x0), _mm256_i32gather_epi32::<4>(spread, y0)) };
-            // The next texel's spread bits: add one to the even bits only (the odd ones set so
-            // that carries pass them), wrapping at the level's side.
+            let gain = _mm256_or_si256(gain, _mm256_slli_epi32::<16>(gain));
+            let bottom = _mm256_srli_epi16::<8>(_mm256_mullo_epi16(wv, gain));
+            let top = _mm256_sub_epi16(gain, bottom);
+            let w10 = _mm256_srli_epi16::<8>(_mm256_mullo_epi16(wu, top));
+            let w11 = _mm256_srli_epi16::<8>(_mm256_mullo_epi16(wu, bottom));
+            let w00 = _mm256_sub_epi16(top, w10);
+            let w01 = _mm256_sub_epi16(bottom, w11);
+            // Texel indices: the coordinates' bits spread (Morton order, as `Level::sample`'s
+            // table); the next texel's: add one to the even bits only (the odd ones set so that
+            // carries pass them), wrapping at the level's side.
+            let (sx0, sy0) = (spread_bits(x0), spread_bits(y0));
             let next =
                 |s: __m256i| _mm256_and_si256(_mm256_add_epi32(_mm256_or_si256(s, odd), one), spread_mask);
             let (sx1, sy1) = (next(sx0), next(sy0));
             let (sy0, sy1) = (_mm256_slli_epi32::<1>(sy0), _mm256_slli_epi32::<1>(sy1));
+            // SAFETY: as the scalar sampler: coordinates masked to the level's side, so the
+            // texel indices are below its side² texels.
             let at = |i: __m256i| unsafe { _mm256_i32gather_epi32::<4>(texels, i) };
             let t = [
                 at(_mm256_or_si256(sx0, sy0)),
@@ -102,13 +112,8 @@ mod x86 {
             ];
             let (mut rb, mut gr) = (_mm256_setzero_si256(), _mm256_setzero_si256());
             for (t, w) in t.into_iter().zip([w00, w10, w01, w11]) {
-                // The weight in both 16-bit halves: red and blue (green and 0) in one multiply.
-                let w2 = _mm256_or_si256(w, _mm256_slli_epi32::<16>(w));
-                rb = _mm256_add_epi32(rb, _mm256_mullo_epi16(_mm256_and_si256(t, rb_mask), w2));
-                gr = _mm256_add_epi32(
-                    gr,
-                    _mm256_mullo_epi16(_mm256_and_si256(_mm256_srli_epi32::<8>(t), rb_mask), w2),
-                );
+                rb = _mm256_add_epi32(rb, _mm256_mullo_epi16(_mm256_and_si256(t, rb_mask), w));
+                gr = _mm256_add_epi32(gr, _mm256_mullo_epi16(_mm256_shuffle_epi8(t, odd_bytes), w));
             }
             let px = _mm256_or_si256(
                 _mm256_and_si256(_mm256_srli_epi32::<8>(rb), rb_mask),
@@ -233,6 +238,23 @@ mod x86 {
             k += 8;
         }
         k
+    }
+
+    /// [`super::super::ground`]'s `spread_bits` on 8 lanes: the bits of `x` (< 2¹⁶) on the even
+    /// bit positions.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn spread_bits(x: __m256i) -> __m256i {
+        // Nibbles to bytes, then each byte's nibble spread by a table (a byte shuffle).
+        let nibble = _mm256_setr_epi8(
+            0x00, 0x01, 0x04, 0x05, 0x10, 0x11, 0x14, 0x15, 0x40, 0x41, 0x44, 0x45, 0x50, 0x51, 0x54, 0x55,
+            0x00, 0x01, 0x04, 0x05, 0x10, 0x11, 0x14, 0x15, 0x40, 0x41, 0x44, 0x45, 0x50, 0x51, 0x54, 0x55,
+        );
+        let v =
+            _mm256_and_si256(_mm256_or_si256(x, _mm256_slli_epi32::<8>(x)), _mm256_set1_epi32(0x00FF_00FF));
+        let v =
+            _mm256_and_si256(_mm256_or_si256(v, _mm256_slli_epi32::<4>(v)), _mm256_set1_epi32(0x0F0F_0F0F));
+        _mm256_shuffle_epi8(nibble, v)
     }
 
     /// [`super::super::sensor::hash32`] on 8 lanes.
