@@ -195,7 +195,8 @@ impl GroundPass {
         let seg = p1 - p0;
         let len2 = seg.length_squared().max(1e-12);
         let margin = EDGE_MARGIN_M / len2.sqrt();
-        let along = |k: usize| (Vec2::new(self.ex[k], self.ey[k]) - p0).dot(seg) / len2;
+        let per_len2 = seg / len2;
+        let along = |k: usize| (Vec2::new(self.ex[k], self.ey[k]) - p0).dot(per_len2);
         // The state of the current run of spans without a crossing, once tested.
         let (mut run, mut next, mut t0) = (None, 0, along(0));
         for k in 0..spans {

@@ -140,11 +140,19 @@ mod x86 {
         let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
         let code_mask = _mm256_set1_epi32(0x3FC0);
         let k_mask = _mm256_set1_epi32(0x3F);
-        let byte = _mm256_set1_epi32(0xFF);
-        // Each 128-bit half's four pixels (R, G, B, 0 in a 32-bit lane) to 12 bytes, then 4 zeros.
-        let shuffle = _mm256_setr_epi8(
-            0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1, 0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14,
-            -1, -1, -1, -1,
+        // Each 128-bit half's four pixels to 12 bytes (R, G, B each), then 4 zeros: the low
+        // bytes of the red, green and blue lanes to their places.
+        let to_r = _mm256_setr_epi8(
+            0, -1, -1, 4, -1, -1, 8, -1, -1, 12, -1, -1, -1, -1, -1, -1, 0, -1, -1, 4, -1, -1, 8, -1, -1, 12,
+            -1, -1, -1, -1, -1, -1,
+        );
+        let to_g = _mm256_setr_epi8(
+            -1, 0, -1, -1, 4, -1, -1, 8, -1, -1, 12, -1, -1, -1, -1, -1, -1, 0, -1, -1, 4, -1, -1, 8, -1, -1,
+            12, -1, -1, -1, -1, -1,
+        );
+        let to_b = _mm256_setr_epi8(
+            -1, -1, 0, -1, -1, 4, -1, -1, 8, -1, -1, 12, -1, -1, -1, -1, -1, -1, 0, -1, -1, 4, -1, -1, 8, -1,
+            -1, 12, -1, -1, -1, -1,
         );
         let table = lut.as_ptr() as *const i32;
         let mut i = 0usize;
@@ -162,14 +170,16 @@ mod x86 {
             // SAFETY: indices ≤ 255·64 + 63, and 4 bytes from there are in `lut` (padding).
             let (r, g, b) = unsafe {
                 (
-                    _mm256_and_si256(_mm256_i32gather_epi32::<1>(table, ir), byte),
-                    _mm256_and_si256(_mm256_i32gather_epi32::<1>(table, ig), byte),
-                    _mm256_and_si256(_mm256_i32gather_epi32::<1>(table, ib), byte),
+                    _mm256_i32gather_epi32::<1>(table, ir),
+                    _mm256_i32gather_epi32::<1>(table, ig),
+                    _mm256_i32gather_epi32::<1>(table, ib),
                 )
             };
-            let px =
-                _mm256_or_si256(r, _mm256_or_si256(_mm256_slli_epi32::<8>(g), _mm256_slli_epi32::<16>(b)));
-            let bytes = _mm256_shuffle_epi8(px, shuffle);
+            // Each lane's low byte (its table entry) to its pixel's channel byte.
+            let bytes = _mm256_or_si256(
+                _mm256_shuffle_epi8(r, to_r),
+                _mm256_or_si256(_mm256_shuffle_epi8(g, to_g), _mm256_shuffle_epi8(b, to_b)),
+            );
             // SAFETY: 32 bytes from 3·i are in `out`; the second store's last 4 bytes (zeros) are
             // the next pixels', written again by the next round or the scalar loop.
             unsafe {
