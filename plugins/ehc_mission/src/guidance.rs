@@ -31,13 +31,6 @@ pub fn wrap(a: f32) -> f32 {
     (a + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI
 }
 
-/// The ENU vector `v` in the body frame at compass `heading`: (forward, right).
-pub fn to_body(v: Vec2, heading: f32) -> (f32, f32) {
-    let forward = Vec2::new(heading.sin(), heading.cos());
-    let right = Vec2::new(heading.cos(), -heading.sin());
-    (v.dot(forward), v.dot(right))
-}
-
 /// The command that flies `state` toward `target` (ENU, z = height above ground); with `landing`
 /// the drone descends at the landing speed instead of holding the target's height.
 pub fn fly_to(
@@ -81,8 +74,5 @@ mod tests {
         assert!(compass_of(Vec2::new(0.0, 1.0)).abs() < 1e-6);
         let w = wrap(3.0 * std::f32::consts::PI);
         assert!((w.abs() - std::f32::consts::PI).abs() < 1e-5);
-        // Facing east, north is to the left.
-        let (f, r) = to_body(Vec2::new(0.0, 1.0), std::f32::consts::FRAC_PI_2);
-        assert!(f.abs() < 1e-6 && (r + 1.0).abs() < 1e-6);
     }
 }

@@ -54,7 +54,7 @@ use ehc_pid::{ServoCommand, ServoGoal, ServoSystems, ServoTarget};
 
 use crate::failsafe::{charge_left_after_return, geofence_breach};
 use crate::ground_base::{GroundBaseSystems, HerdTags};
-use crate::guidance::{Facing, fly_to, to_body};
+use crate::guidance::{Facing, fly_to};
 use crate::herd_memory::{HerdMemory, MemoryLimits, Sighting};
 use crate::herding::{is_expelled, outward, standoff_point};
 use crate::waypoints::{MissionConfig, MissionSystems};
@@ -369,10 +369,7 @@ fn in_clear_view(
     let Some(px) = camera.project(p.extend(height), state.position_m, state.attitude) else { return false };
     let (w, h) = (camera.width_px as f32, camera.height_px as f32);
     let inside = px.x > 0.1 * w && px.x < 0.9 * w && px.y > 0.1 * h && px.y < 0.9 * h;
-    let b = |t: &Track| {
-        px.x >= t.bbox.x_min && px.x <= t.bbox.x_max && px.y >= t.bbox.y_min && px.y <= t.bbox.y_max
-    };
-    inside && !frame.tracks.iter().any(b)
+    inside && !frame.tracks.iter().any(|t| t.bbox.contains(px))
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -349,12 +349,8 @@ fn run_servo(
     if last_goal.is_some() != target.0.is_some() {
         servo.reset();
         if let (Some(_), Some(s)) = (&target.0, last_state.as_ref()) {
-            let (forward, right) = (
-                Vec2::new(s.heading_rad.sin(), s.heading_rad.cos()),
-                Vec2::new(s.heading_rad.cos(), -s.heading_rad.sin()),
-            );
-            let v = s.velocity_m_s.truncate();
-            servo.start_from(v.dot(forward), v.dot(right), 0.0);
+            let (forward, right) = to_body(s.velocity_m_s.truncate(), s.heading_rad);
+            servo.start_from(forward, right, 0.0);
         }
     }
     *last_goal = target.0.clone();

@@ -430,15 +430,7 @@ impl FlowTracker {
                 }
                 if !s.unpredicted.is_empty() {
                     // Their windows are filled: fresh points above, kept ones last frame.
-                    lk.track(
-                        &mut self.prev_pyramid,
-                        &self.pyramid,
-                        &[],
-                        &s.unpredicted,
-                        &mut s.predicted_to,
-                        &mut s.predicted_status,
-                        &mut s.error,
-                    )?;
+                    track_unpredicted(&lk, &mut self.prev_pyramid, &self.pyramid, s)?;
                     scatter(
                         &s.unpredicted_index,
                         &s.predicted_to,
@@ -488,15 +480,7 @@ impl FlowTracker {
                 }
                 if !s.unpredicted.is_empty() {
                     // Their windows in the previous frame are there (kept corners).
-                    lk.track(
-                        &mut self.prev_pyramid,
-                        &self.pyramid,
-                        &[],
-                        &s.unpredicted,
-                        &mut s.predicted_to,
-                        &mut s.predicted_status,
-                        &mut s.error,
-                    )?;
+                    track_unpredicted(&lk, &mut self.prev_pyramid, &self.pyramid, s)?;
                     lk.track(
                         &mut self.pyramid,
                         &self.prev_pyramid,
@@ -588,9 +572,16 @@ impl std::fmt::Debug for FlowTracker {
     }
 }
 
-/// Fill `from` / `to` with the points of `range` that both LK passes tracked (`status`: forward,
-/// backward), that landed in the frame and whose forward-backward error is at most `fb_max_px`.
-#[allow(clippy::too_many_arguments)]
+/// Tracks the points of `s.unpredicted` from `from` into `to` on all of `lk`'s levels, into
+/// `s.predicted_to` and `s.predicted_status` (their derivative windows in `from` must be there).
+fn track_unpredicted(
+    lk: &LucasKanade,
+    from: &mut FlowPyramid,
+    to: &FlowPyramid,
+    s: &mut Scratch,
+) -> opencv::Result<()> {
+    lk.track(from, to, &[], &s.unpredicted, &mut s.predicted_to, &mut s.predicted_status, &mut s.error)
+}
 
 /// Writes the `k`-th of `points`/`status` (LK's output for a subset of the points) to position
 /// `index[k]` of `into`/`into_status` (the outputs for all of them).
@@ -606,6 +597,10 @@ fn scatter(
         (into[i], into_status[i]) = (q, ok);
     }
 }
+
+/// Fill `from` / `to` with the points of `range` that both LK passes tracked (`status`: forward,
+/// backward), that landed in the frame and whose forward-backward error is at most `fb_max_px`.
+#[allow(clippy::too_many_arguments)]
 fn select_tracked(
     points: &Vector<Point2f>,
     forward: &Vector<Point2f>,

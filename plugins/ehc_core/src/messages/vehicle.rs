@@ -52,6 +52,14 @@ pub struct VelocityCommand {
     pub yaw_rate_rad_s: f32,
 }
 
+/// The horizontal ENU vector `v` in the body frame of a vehicle at compass `heading_rad`
+/// (clockwise from north): (forward, right), the axes of [`VelocityCommand`].
+pub fn to_body(v: Vec2, heading_rad: f32) -> (f32, f32) {
+    let forward = Vec2::new(heading_rad.sin(), heading_rad.cos());
+    let right = Vec2::new(heading_rad.cos(), -heading_rad.sin());
+    (v.dot(forward), v.dot(right))
+}
+
 impl VelocityCommand {
     /// Hold position: all zero.
     pub const HOLD: VelocityCommand =
@@ -159,4 +167,16 @@ pub struct FlightControllerEvent {
     pub kind: FlightControllerEventKind,
     /// In words (the command, the result, the modes).
     pub reason: String,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn enu_vectors_in_the_body_frame() {
+        // Facing east, north is to the left.
+        let (f, r) = to_body(Vec2::new(0.0, 1.0), std::f32::consts::FRAC_PI_2);
+        assert!(f.abs() < 1e-6 && (r + 1.0).abs() < 1e-6);
+    }
 }
