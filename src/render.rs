@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use ehc_core::time::thread_cpu_ns;
 use ehc_sim::camera::{CameraPose, Lighting};
 use ehc_sim::render::{ElephantPose, GaitTracker, GtBox, RenderedFrame, Scene, SceneRenderer};
 
@@ -161,16 +162,6 @@ pub fn render_sequence(cfg: &EhcConfig, options: &RenderOptions) -> Result<Rende
         files.push(seqinfo);
     }
     Ok(RenderSummary { frames: options.frames, boxes, bake_s, render_ms, render_cpu_ms, files })
-}
-
-/// CPU time this thread has run, nanoseconds (`CLOCK_THREAD_CPUTIME_ID`, precise; the run time
-/// in `/proc/thread-self/schedstat` only advances at scheduler ticks on some kernels: 4 ms steps
-/// on this project's machines, which made earlier per-frame figures read 8, 12 or 16 ms).
-fn thread_cpu_ns() -> Option<u64> {
-    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `t` is a valid timespec for clock_gettime to write.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
-    (rc == 0).then(|| t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64)
 }
 
 /// Write `frame` as an 8-bit RGB PNG.

@@ -16,6 +16,17 @@ use crate::messages::register_messages;
 use crate::rng::SeededRng;
 use crate::schedule::configure_phases;
 
+/// CPU time the calling thread has run, nanoseconds (`CLOCK_THREAD_CPUTIME_ID`), for benchmarks:
+/// a busy shared machine disturbs it far less than wall time, and unlike the run time in
+/// `/proc/thread-self/schedstat` (which advances only at scheduler ticks on some kernels, 4 ms
+/// steps on this project's machines) it is precise. `None` if the clock cannot be read.
+pub fn thread_cpu_ns() -> Option<u64> {
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `t` is a valid, writable timespec; the clock id is a constant.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    (rc == 0).then(|| t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64)
+}
+
 /// How time advances.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]

@@ -7,14 +7,8 @@ use ehc_core::world::{GeoOrigin, ProtectedArea, WorldConfig};
 use ehc_sim::camera::{CameraConfig, CameraPose, Lighting};
 use ehc_sim::render::{ElephantPose, Scene, SceneRenderer};
 
-/// CPU time of this thread, nanoseconds (`CLOCK_THREAD_CPUTIME_ID`: precise; the run time in
-/// `/proc/thread-self/schedstat` advances only at scheduler ticks on some kernels, 4 ms here).
 fn thread_cpu_ns() -> u64 {
-    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `t` is a valid timespec for clock_gettime to write.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
-    assert_eq!(rc, 0, "clock_gettime");
-    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
+    ehc_core::time::thread_cpu_ns().expect("clock_gettime")
 }
 
 fn main() {

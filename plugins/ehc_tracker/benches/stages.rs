@@ -13,11 +13,7 @@ use opencv::{imgproc, video};
 
 /// This thread's CPU time, seconds (a busy shared machine disturbs it far less than wall time).
 fn thread_cpu_s() -> f64 {
-    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `t` is a valid, writable timespec; the clock id is a constant.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
-    assert_eq!(rc, 0, "clock_gettime");
-    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+    ehc_core::time::thread_cpu_ns().expect("clock_gettime") as f64 * 1e-9
 }
 
 /// Mean wall and CPU time of `f` over `reps` calls, after one warm-up call.
