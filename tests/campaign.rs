@@ -45,10 +45,11 @@ fn a_ci_sized_campaign_expels_95_percent_safely() {
     assert!(s.success_rate_95[0] <= s.success_rate && s.success_rate <= s.success_rate_95[1]);
     assert!(s.median_time_to_expel_s.unwrap() <= s.p90_time_to_expel_s.unwrap());
     // The share of herding time within 1 m of the ideal stand-off point (issue 7's goal is 95%
-    // on 500 runs; these 20 gave 94% median, 79% before the herd's members out of view were
-    // remembered): a regression bound.
+    // on 500 runs; these 20 gave 96% median, 94% before the square-root approach and the herd's
+    // acceleration lead, 79% before the herd's members out of view were remembered): a
+    // regression bound.
     let matched = s.median_trajectory_match.unwrap();
-    assert!(matched >= 0.9, "median trajectory match {matched}: {:#?}", s.per_run);
+    assert!(matched >= 0.93, "median trajectory match {matched}: {:#?}", s.per_run);
     for f in ["summary.json", "time_to_expel.png", "min_distance.png", "trajectory_match.png", "map.png"] {
         let bytes = std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         assert!(bytes.len() > 100, "{f}");

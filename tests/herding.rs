@@ -52,9 +52,9 @@ fn the_default_sortie_expels_the_family_and_lands_home() {
     let t = o.time_to_expel_s.unwrap();
     assert!(t > 30.0 && t < 600.0, "{t}");
     assert!(o.herding_s > 30.0, "{o:?}");
-    // Held within 1 m of the ideal stand-off point for most of the herding (93% and a mean
-    // distance of 0.68 m here).
-    assert!(o.trajectory_match.unwrap() >= 0.85 && o.mean_standoff_error_m.unwrap() < 1.2, "{o:?}");
+    // Held within 1 m of the ideal stand-off point for most of the herding (94% and a mean
+    // distance of 0.55 m here).
+    assert!(o.trajectory_match.unwrap() >= 0.9 && o.mean_standoff_error_m.unwrap() < 1.0, "{o:?}");
     assert!(o.battery_min >= o.battery_reserve, "{o:?}");
     assert_eq!(o.final_state, "Idle");
     assert!(o.failsafes.is_empty(), "{:?}", o.failsafes);

@@ -26,7 +26,9 @@
 //!   servo (`ehc_pid`) keeps their centroid centred at the stand-off range; a lateral term (with
 //!   an integral for a steady cross wind) moves the drone around the herd onto the protected
 //!   area's side, the herd's velocity (its members' own motion, not the centre's jumps as they
-//!   come into view) is fed forward, and the bee sound is on. Members that leave the view (the
+//!   come into view), led by its acceleration over `acceleration_lead_s` so a family breaking
+//!   into flight is not followed a second late ([`HerdEstimate::lead_velocity_m_s`]), is fed
+//!   forward, and the bee sound is on. Members that leave the view (the
 //!   rear of the family walks beside and under the drone at the stand-off) are remembered where
 //!   the family's formation puts them ([`crate::herd_memory`]) and count in the centre, and in
 //!   the rear elephant that must be out. The gimbal frames the herd ([`framing_pitch`]: the
@@ -157,14 +159,45 @@ impl TagEstimate {
 }
 
 /// The herd as the camera sees it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct HerdEstimate {
     /// Centre on the ground, ENU metres.
     pub position_m: Vec2,
     /// Velocity, ENU m/s (low-pass filtered).
     pub velocity_m_s: Vec2,
+    /// Acceleration, ENU m/s² (the filtered velocity's rate of change, low-pass filtered).
+    pub acceleration_m_s2: Vec2,
     /// When it was last seen, seconds.
     pub stamp_s: f64,
+}
+
+impl HerdEstimate {
+    /// The estimate after a sighting at `position_m`, `stamp_s`, of a herd whose members moved
+    /// at `raw_velocity_m_s` since the last: velocity and acceleration through first-order
+    /// low-pass filters of time constant `filter_s` (the acceleration is the filtered velocity's
+    /// rate of change). A sighting not newer than this estimate only moves the position.
+    pub fn advanced(&self, position_m: Vec2, raw_velocity_m_s: Vec2, stamp_s: f64, filter_s: f32) -> Self {
+        let dt = (stamp_s - self.stamp_s) as f32;
+        if dt <= 0.0 {
+            return Self { position_m, ..*self };
+        }
+        let a = dt / (filter_s + dt);
+        let velocity_m_s = self.velocity_m_s + (raw_velocity_m_s - self.velocity_m_s) * a;
+        let raw_acceleration = (velocity_m_s - self.velocity_m_s) / dt;
+        Self {
+            position_m,
+            velocity_m_s,
+            acceleration_m_s2: self.acceleration_m_s2 + (raw_acceleration - self.acceleration_m_s2) * a,
+            stamp_s,
+        }
+    }
+
+    /// The velocity to feed forward: the estimate led by its acceleration over `lead_s` (the
+    /// lags of the estimate's filter and of the vehicle's velocity loop), so a herd that speeds
+    /// up (a family breaking into flight) is not followed a second late.
+    pub fn lead_velocity_m_s(&self, lead_s: f32) -> Vec2 {
+        self.velocity_m_s + self.acceleration_m_s2 * lead_s
+    }
 }
 
 /// The sortie's memory.
@@ -618,7 +651,7 @@ fn advance(
                     sortie.target_track = Some(id);
                     sortie.herd_tracks = vec![id];
                     sortie.herd =
-                        Some(HerdEstimate { position_m: p, velocity_m_s: Vec2::ZERO, stamp_s: now });
+                        Some(HerdEstimate { position_m: p, stamp_s: now, ..HerdEstimate::default() });
                     sortie.tag_stale_reported = false;
                     goal = Some(ServoGoal {
                         track_ids: vec![id],
@@ -722,14 +755,9 @@ fn advance(
                                 .herd_memory
                                 .formation_velocity_m_s()
                                 .unwrap_or((p - prev.position_m) / dt);
-                            let a = dt / (h.velocity_filter_s + dt);
-                            HerdEstimate {
-                                position_m: p,
-                                velocity_m_s: prev.velocity_m_s + (raw - prev.velocity_m_s) * a,
-                                stamp_s: cmd.stamp_s,
-                            }
+                            prev.advanced(p, raw, cmd.stamp_s, h.velocity_filter_s)
                         }
-                        _ => HerdEstimate { position_m: p, velocity_m_s: Vec2::ZERO, stamp_s: cmd.stamp_s },
+                        _ => HerdEstimate { position_m: p, stamp_s: cmd.stamp_s, ..HerdEstimate::default() },
                     });
                 }
                 let seen_age = sortie.herd.map_or(f64::INFINITY, |e| now - e.stamp_s);
@@ -941,7 +969,8 @@ fn herd_command(
     }
     let tangential = radial.perp()
         * (h.orbit_gain * arc_m + *orbit_integral).clamp(-c.cruise_speed_m_s, c.cruise_speed_m_s);
-    let velocity = sortie.herd.map_or(Vec2::ZERO, |e| e.velocity_m_s) * h.feed_forward + tangential;
+    let herd_velocity = sortie.herd.map_or(Vec2::ZERO, |e| e.lead_velocity_m_s(h.acceleration_lead_s));
+    let velocity = herd_velocity * h.feed_forward + tangential;
     let (ff_forward, ff_right) = to_body(velocity, heading);
     let up = (c.altitude_gain * (h.herd_altitude_m - vs.position_m.z))
         .clamp(-c.vertical_speed_m_s, c.vertical_speed_m_s);
@@ -963,6 +992,32 @@ mod tests {
 
     fn herd_box(y_min: f32, y_max: f32) -> PixelBox {
         PixelBox { x_min: 600.0, y_min, x_max: 700.0, y_max }
+    }
+
+    #[test]
+    fn the_led_velocity_keeps_up_with_a_herd_that_speeds_up() {
+        // A family breaking into flight: 1 m/s² for 3 s (the simulated elephants' most), then
+        // steady at 3 m/s, seen every frame.
+        let (dt, tau, lead) = (1.0 / 30.0, 0.5, 0.5);
+        let truth = |t: f64| (t.min(3.0) as f32) * Vec2::X;
+        let mut e = HerdEstimate::default();
+        let (mut worst_filtered, mut worst_led) = (0.0f32, 0.0f32);
+        for k in 1..=180 {
+            let t = f64::from(k) * dt;
+            e = e.advanced(Vec2::ZERO, truth(t), t, tau);
+            if (1.5..=3.0).contains(&t) {
+                worst_filtered = worst_filtered.max((truth(t) - e.velocity_m_s).length());
+                worst_led = worst_led.max((truth(t) - e.lead_velocity_m_s(lead)).length());
+            }
+        }
+        // The filter trails a ramp by about a·τ; the lead makes that up.
+        assert!((worst_filtered - 0.5).abs() < 0.1, "{worst_filtered}");
+        assert!(worst_led < 0.15, "{worst_led}");
+        // Once steady the lead adds nothing.
+        assert!((e.lead_velocity_m_s(lead) - 3.0 * Vec2::X).length() < 0.05, "{e:?}");
+        // A stale or repeated sighting moves only the position.
+        let same = e.advanced(Vec2::ONE, Vec2::ZERO, e.stamp_s, tau);
+        assert_eq!((same.position_m, same.velocity_m_s), (Vec2::ONE, e.velocity_m_s));
     }
 
     #[test]

@@ -26,7 +26,7 @@
 //! ```
 //! use ehc_pid::pid::{Pid, PidGains};
 //! let mut yaw = Pid::new(PidGains { kp: 1.2, ki: 0.1, kd: 0.05, derivative_filter_s: 0.1,
-//!     integral_limit: 0.3, output_limit: 1.57, rate_limit_per_s: 3.0, integral_band: 0.0 });
+//!     integral_limit: 0.3, output_limit: 1.57, rate_limit_per_s: 3.0, integral_band: 0.0, sqrt_accel: 0.0 });
 //! let rate = yaw.update(0.0, 0.25, 1.0 / 30.0); // target 25% right of centre
 //! assert!(rate < 0.0);
 //! ```

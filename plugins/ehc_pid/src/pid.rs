@@ -39,6 +39,10 @@ pub struct PidGains {
     /// The integrator runs only while |error| is at most this (error units; 0: always).
     #[serde(default)]
     pub integral_band: f32,
+    /// Square-root proportional term beyond the linear region (output units per second; 0:
+    /// linear everywhere): see [`proportional`].
+    #[serde(default)]
+    pub sqrt_accel: f32,
 }
 
 impl Validate for PidGains {
@@ -51,6 +55,7 @@ impl Validate for PidGains {
         v.range("output_limit", self.output_limit.into(), 0.0, 1000.0);
         v.range("rate_limit_per_s", self.rate_limit_per_s.into(), 0.001, 10_000.0);
         v.range("integral_band", self.integral_band.into(), 0.0, 1.0e6);
+        v.range("sqrt_accel", self.sqrt_accel.into(), 0.0, 1.0e6);
     }
 }
 
@@ -113,7 +118,8 @@ impl Pid {
                 self.filtered_measurement = Some(filtered);
             }
         }
-        let unsaturated_without_new_integral = g.kp * error + g.ki * self.integral - g.kd * self.derivative;
+        let p = proportional(error, g.kp, g.sqrt_accel);
+        let unsaturated_without_new_integral = p + g.ki * self.integral - g.kd * self.derivative;
         // Conditional integration: not while saturated and pushing further into saturation.
         let saturated_high = unsaturated_without_new_integral >= g.output_limit && error > 0.0;
         let saturated_low = unsaturated_without_new_integral <= -g.output_limit && error < 0.0;
@@ -122,7 +128,7 @@ impl Pid {
             let bound = g.integral_limit / g.ki.abs();
             self.integral = (self.integral + error * dt_s).clamp(-bound, bound);
         }
-        let raw = g.kp * error + g.ki * self.integral - g.kd * self.derivative;
+        let raw = p + g.ki * self.integral - g.kd * self.derivative;
         self.apply(raw, dt_s)
     }
 
@@ -142,6 +148,24 @@ impl Pid {
     }
 }
 
+/// The proportional term: `k_p·e`, or with `accel` > 0 ArduPilot's square-root controller
+/// (`AP_Math/control.cpp`, `sqrt_controller`): linear while `|e| ≤ a/k_p²`, beyond that
+/// `sign(e)·√(2a(|e| − a/(2k_p²)))` — the speed from which a vehicle braking at `a` stops at the
+/// setpoint — so a large error (an approach from tens of metres) is closed at the speed the
+/// braking allows instead of `k_p·e` clamped, and the last metres are the linear loop's. The two
+/// parts meet with equal value and slope.
+pub fn proportional(error: f32, kp: f32, accel: f32) -> f32 {
+    if accel <= 0.0 || kp <= 0.0 {
+        return kp * error;
+    }
+    let linear_dist = accel / (kp * kp);
+    if error.abs() <= linear_dist {
+        kp * error
+    } else {
+        error.signum() * (2.0 * accel * (error.abs() - 0.5 * linear_dist)).sqrt()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -156,6 +180,7 @@ mod tests {
             output_limit: 3.0,
             rate_limit_per_s: 100.0,
             integral_band: 0.0,
+            sqrt_accel: 0.0,
         }
     }
 
@@ -206,6 +231,35 @@ mod tests {
         assert!((u - 2.1).abs() < 1e-5, "{u}");
         pid.start_from(50.0);
         assert_eq!(pid.output(), gains().output_limit);
+    }
+
+    #[test]
+    fn square_root_region_meets_the_linear_one_and_follows_the_braking_curve() {
+        let (kp, a) = (0.9, 3.0);
+        let edge = a / (kp * kp);
+        // Continuous in value and slope at the edge of the linear region.
+        let (below, above) = (proportional(edge - 1e-3, kp, a), proportional(edge + 1e-3, kp, a));
+        assert!((below - above).abs() < 3e-3, "{below} {above}");
+        let slope = (proportional(edge + 0.01, kp, a) - proportional(edge, kp, a)) / 0.01;
+        assert!((slope - kp).abs() < 0.01, "{slope}");
+        // Far out: braking at `a` from that speed stops within the error (v² / 2a ≤ e).
+        for e in [10.0f32, 30.0, 100.0] {
+            let v = proportional(e, kp, a);
+            assert!(v > kp * edge && v * v / (2.0 * a) <= e, "{e}: {v}");
+            assert!((proportional(-e, kp, a) + v).abs() < 1e-6, "odd");
+        }
+        assert_eq!(proportional(2.0, kp, 0.0), kp * 2.0, "off: linear");
+        // The loop uses it.
+        let mut pid = Pid::new(PidGains {
+            ki: 0.0,
+            kd: 0.0,
+            output_limit: 100.0,
+            rate_limit_per_s: 1e4,
+            sqrt_accel: a,
+            kp,
+            ..gains()
+        });
+        assert!((pid.update(30.0, 0.0, DT) - proportional(30.0, kp, a)).abs() < 1e-5);
     }
 
     #[test]

@@ -47,6 +47,16 @@
 //! members *seen*, while the centre includes the members out of view, and an elephant's area
 //! changes by two with its pose. Within the noise of those campaigns (±0.5%): forward output
 //! limits 6-9 m/s and rate limits 4-6 m/s², `kd` 0.1-0.3, lateral `k_p` 0.6 (worse, 93.5%).
+//!
+//! The approach. Herding starts with the drone 30-40 m short of the stand-off at cruise speed;
+//! a linear loop clamped at 6 m/s braked it to 6 m/s at once and crept in on `k_p·e`. The
+//! forward loop's proportional term is now a square-root controller beyond `a/k_p²` = 3.7 m
+//! (`sqrt_accel = 3` m/s², [`crate::pid::proportional`]): it keeps the cruise speed
+//! (`output_limit = 10` m/s) until the braking curve meets it. Campaigns of 120 runs (seeds 1
+//! and 7), median trajectory match: 95.6% with it and the mission's acceleration lead, 95.1%
+//! with the lead alone, 94.3% with it alone, about 94.0% with neither; `sqrt_accel` 2 or
+//! 4 m/s² (limit 12) no better, 6 m/s² worse (the range jumps as far members come into view,
+//! and a hard braking curve overshoots); forward `k_p` 0.7 worse (95.0%), 1.1 alike.
 use bevy::prelude::*;
 use ehc_core::config::{Validate, Validator};
 use ehc_core::prelude::*;
@@ -398,6 +408,7 @@ mod tests {
             output_limit: limit,
             rate_limit_per_s: 4.0,
             integral_band: 0.0,
+            sqrt_accel: 0.0,
         };
         ServoConfig {
             yaw: g(1.5, 0.0, 1.2),
