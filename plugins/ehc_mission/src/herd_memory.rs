@@ -11,7 +11,9 @@
 //! A remembered member is forgotten when it is seen again (its track returns, or a track new to
 //! the herd appears within `merge_radius_m` of the prediction: the tracker gave it a new id),
 //! when its predicted point has been in the camera's clear view for `in_view_timeout_s` with
-//! nothing there (the prediction is wrong, or the member left), when it strays beyond
+//! nothing new there (the prediction is wrong, the member left, or the prediction sits on a
+//! member already counted: the caller's `in_clear_view` says so; a duplicate track that died on
+//! an elephant leaves such a twin), when it strays beyond
 //! `herd_radius_m` of the herd's centre, or after `max_age_s`.
 use bevy::math::Vec2;
 

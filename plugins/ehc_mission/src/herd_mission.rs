@@ -391,10 +391,15 @@ fn is_whole(b: &PixelBox, camera: &CameraGeometry) -> bool {
 }
 
 /// Whether an elephant standing at ground point `p` would be seen in `frame`: its centre (at
-/// `height` m) in the middle 80% of the image's width and height, and not behind any track's box.
+/// `height` m) in the middle 80% of the image's width and height, and not behind the box of
+/// another elephant. A box whose track stands within `same_within_m` of `p` (its ground point
+/// among `points`) does not hide it: that elephant *is* the one expected there, already counted
+/// (a duplicate track that died on it left a remembered twin that would never time out).
 fn in_clear_view(
     p: Vec2,
     frame: &Tracks,
+    points: &[(u64, Vec2)],
+    same_within_m: f32,
     camera: &CameraGeometry,
     state: &VehicleState,
     height: f32,
@@ -402,7 +407,8 @@ fn in_clear_view(
     let Some(px) = camera.project(p.extend(height), state.position_m, state.attitude) else { return false };
     let (w, h) = (camera.width_px as f32, camera.height_px as f32);
     let inside = px.x > 0.1 * w && px.x < 0.9 * w && px.y > 0.1 * h && px.y < 0.9 * h;
-    inside && !frame.tracks.iter().any(|t| t.bbox.contains(px))
+    let is_there = |id: u64| points.iter().any(|(j, q)| *j == id && q.distance(p) <= same_within_m);
+    inside && !frame.tracks.iter().any(|t| t.bbox.contains(px) && !is_there(t.id))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -728,7 +734,10 @@ fn advance(
                             herd_radius_m: h.herd_radius_m,
                         };
                         let velocity = sortie.herd.map_or(Vec2::ZERO, |e| e.velocity_m_s);
-                        let view = |p: Vec2| in_clear_view(p, frame, cam, &vs, servo_height(&servo_cfg));
+                        let same = h.member_merge_radius_m;
+                        let view = |p: Vec2| {
+                            in_clear_view(p, frame, &points, same, cam, &vs, servo_height(&servo_cfg))
+                        };
                         sortie.herd_memory.update(now, &seen, velocity, centre, view, &limits);
                         let rear = herd
                             .iter()
@@ -992,6 +1001,46 @@ mod tests {
 
     fn herd_box(y_min: f32, y_max: f32) -> PixelBox {
         PixelBox { x_min: 600.0, y_min, x_max: 700.0, y_max }
+    }
+
+    #[test]
+    fn a_prediction_on_a_counted_elephant_is_in_view_one_behind_a_nearer_elephant_is_not() {
+        let cam = camera(-53.0);
+        // 20 m up, nose north (ENU yaw 90°); the remembered member predicted 18 m ahead.
+        let vs = VehicleState {
+            stamp_s: 0.0,
+            position_m: Vec3::new(0.0, 0.0, 20.0),
+            velocity_m_s: Vec3::ZERO,
+            attitude: Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+            heading_rad: 0.0,
+            battery: Default::default(),
+            armed: true,
+            landed: false,
+        };
+        let p = Vec2::new(0.0, 18.0);
+        let px = cam.project(p.extend(1.3), vs.position_m, vs.attitude).unwrap();
+        let track = |id| Track {
+            id,
+            bbox: PixelBox { x_min: px.x - 40.0, y_min: px.y - 30.0, x_max: px.x + 40.0, y_max: px.y + 30.0 },
+            class_id: ELEPHANT_CLASS,
+            age_frames: 30,
+            frames_since_detection: 0,
+            confirmed: true,
+            source: BoxSource::Detection,
+            corner_covariance: [[0.0; 4]; 4],
+        };
+        let frame = |tracks| Tracks { frame_id: 1, stamp_s: 0.0, tracks };
+        let view = |f: &Tracks, points: &[(u64, Vec2)]| in_clear_view(p, f, points, 3.0, &cam, &vs, 1.3);
+        assert!(view(&frame(vec![]), &[]), "nothing in the way");
+        // A nearer elephant whose box covers the point hides whoever stands behind it.
+        assert!(!view(&frame(vec![track(7)]), &[(7, Vec2::new(0.0, 12.0))]));
+        // A box without a ground point (e.g. not a herd member) hides it too.
+        assert!(!view(&frame(vec![track(7)]), &[]));
+        // The elephant standing on the prediction is the one expected there, already counted:
+        // the point is in view (so a remembered twin of it times out).
+        assert!(view(&frame(vec![track(7)]), &[(7, Vec2::new(0.5, 18.5))]));
+        // Outside the middle of the frame: not in view.
+        assert!(!in_clear_view(Vec2::new(0.0, 60.0), &frame(vec![]), &[], 3.0, &cam, &vs, 1.3));
     }
 
     #[test]

@@ -30,8 +30,9 @@
 //! Tuning (on the simulator). The loops act on metres and radians, so gains are physical. A
 //! proportional gain `k_p` gives a first-order approach with time constant `1/k_p`, which must be
 //! slower than the drone's velocity response (0.8 s in `[sim.drone]`) to stay well damped:
-//! forward `k_p = 0.9 /s` (τ ≈ 1.1 s) with a small integral (0.05 /s²) for a target walking
-//! steadily, acting only within 2 m of the stand-off (`integral_band`: an integral wound up on
+//! forward `k_p = 0.9 /s` (τ ≈ 1.1 s) with an integral (0.3 /s², up to 2 m/s) for a target
+//! walking steadily and a vehicle that falls short of its velocity in strong wind, acting only
+//! within 2 m of the stand-off (`integral_band`: an integral wound up on
 //! the approach from 30-40 m overshot the point by 1.5 m and took 15 s to unwind), and a
 //! derivative of 0.2 s filtered at 0.3 s to damp the approach; yaw `k_p = 1.5 /s` (τ ≈ 0.7 s,
 //! faster than the translation so the target stays in view). When the servo takes the vehicle
@@ -56,7 +57,11 @@
 //! and 7), median trajectory match: 95.6% with it and the mission's acceleration lead, 95.1%
 //! with the lead alone, 94.3% with it alone, about 94.0% with neither; `sqrt_accel` 2 or
 //! 4 m/s² (limit 12) no better, 6 m/s² worse (the range jumps as far members come into view,
-//! and a hard braking curve overshoots); forward `k_p` 0.7 worse (95.0%), 1.1 alike.
+//! and a hard braking curve overshoots); forward `k_p` 0.7 worse (95.0%), 1.1 alike. Then the
+//! forward integral 0.05 → 0.3 /s² (limit 1 → 2 m/s): in 7-8 m/s winds the drone had trailed
+//! the fleeing herd by 0.6 m on average (its velocity loop's own integral is slow), scoring
+//! 40%; on 300 further runs (seed 2000) the mean match went 94.7% → 95.3%, the median 95.8% →
+//! 95.9%; `ki` 0.15 or 0.5, or a 3 m band, alike.
 use bevy::prelude::*;
 use ehc_core::config::{Validate, Validator};
 use ehc_core::prelude::*;
