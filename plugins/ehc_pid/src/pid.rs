@@ -10,6 +10,8 @@
 //!   separation: a large step, such as an approach from tens of metres, is the proportional
 //!   term's job, and an integral wound up on it overshoots the setpoint afterwards; Åström &
 //!   Hägglund 2006, §3.5);
+//! * optionally a **square-root proportional term** beyond a linear region ([`proportional`],
+//!   `sqrt_accel`), so a large error is closed at the speed the vehicle can still brake from;
 //! * **output limits** and a **rate limit** on how fast the output may change;
 //! * **bumpless transfer**: a loop that takes over from another controller starts from the
 //!   output the vehicle already flies ([`Pid::start_from`]), so the hand-over is not a step;

@@ -55,7 +55,7 @@
 //! (`sqrt_accel = 3` m/s², [`crate::pid::proportional`]): it keeps the cruise speed
 //! (`output_limit = 10` m/s) until the braking curve meets it. Campaigns of 120 runs (seeds 1
 //! and 7), median trajectory match: 95.6% with it and the mission's acceleration lead, 95.1%
-//! with the lead alone, 94.3% with it alone, about 94.0% with neither; `sqrt_accel` 2 or
+//! with the lead alone, 94.3% with it alone, 93.9% with neither; `sqrt_accel` 2 or
 //! 4 m/s² (limit 12) no better, 6 m/s² worse (the range jumps as far members come into view,
 //! and a hard braking curve overshoots); forward `k_p` 0.7 worse (95.0%), 1.1 alike. Then the
 //! forward integral 0.05 → 0.3 /s² (limit 1 → 2 m/s): in 7-8 m/s winds the drone had trailed
