@@ -64,6 +64,8 @@ pub struct HerdConfig {
     /// The herd's estimated acceleration is fed forward times this, seconds: the lag of the
     /// velocity estimate and of the vehicle's velocity loop, made up while the herd speeds up.
     pub acceleration_lead_s: f32,
+    /// The most acceleration that lead believes, m/s² (more is a jump of the measurement).
+    pub max_acceleration_m_s2: f32,
     /// Horizontal distance from home at which the drone starts to land, metres.
     pub home_radius_m: f32,
     /// Frame the herd with the gimbal while herding ([`crate::herd_mission::framing_pitch`]).
@@ -107,6 +109,7 @@ impl Default for HerdConfig {
             feed_forward: 1.0,
             velocity_filter_s: 0.5,
             acceleration_lead_s: 1.0,
+            max_acceleration_m_s2: 2.0,
             home_radius_m: 1.5,
             framing: true,
             framing_gain: 0.2,
@@ -149,6 +152,7 @@ impl Validate for HerdConfig {
         v.range("feed_forward", self.feed_forward.into(), 0.0, 1.0);
         v.range("velocity_filter_s", self.velocity_filter_s.into(), 0.01, 60.0);
         v.range("acceleration_lead_s", self.acceleration_lead_s.into(), 0.0, 5.0);
+        v.range("max_acceleration_m_s2", self.max_acceleration_m_s2.into(), 0.0, 20.0);
         v.range("home_radius_m", self.home_radius_m.into(), 0.1, 100.0);
         v.range("framing_gain", self.framing_gain.into(), 0.0, 1.0);
         v.range("member_memory_s", self.member_memory_s.into(), 0.0, 3600.0);

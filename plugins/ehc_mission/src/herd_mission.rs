@@ -192,11 +192,12 @@ impl HerdEstimate {
         }
     }
 
-    /// The velocity to feed forward: the estimate led by its acceleration over `lead_s` (the
-    /// lags of the estimate's filter and of the vehicle's velocity loop), so a herd that speeds
-    /// up (a family breaking into flight) is not followed a second late.
-    pub fn lead_velocity_m_s(&self, lead_s: f32) -> Vec2 {
-        self.velocity_m_s + self.acceleration_m_s2 * lead_s
+    /// The velocity to feed forward: the estimate led by its acceleration (at most
+    /// `max_acceleration_m_s2`: more is a jump of the measurement, not an elephant) over
+    /// `lead_s` (the lags of the estimate's filter and of the vehicle's velocity loop), so a herd
+    /// that speeds up (a family breaking into flight) is not followed a second late.
+    pub fn lead_velocity_m_s(&self, lead_s: f32, max_acceleration_m_s2: f32) -> Vec2 {
+        self.velocity_m_s + self.acceleration_m_s2.clamp_length_max(max_acceleration_m_s2) * lead_s
     }
 }
 
@@ -978,7 +979,9 @@ fn herd_command(
     }
     let tangential = radial.perp()
         * (h.orbit_gain * arc_m + *orbit_integral).clamp(-c.cruise_speed_m_s, c.cruise_speed_m_s);
-    let herd_velocity = sortie.herd.map_or(Vec2::ZERO, |e| e.lead_velocity_m_s(h.acceleration_lead_s));
+    let herd_velocity = sortie
+        .herd
+        .map_or(Vec2::ZERO, |e| e.lead_velocity_m_s(h.acceleration_lead_s, h.max_acceleration_m_s2));
     let velocity = herd_velocity * h.feed_forward + tangential;
     let (ff_forward, ff_right) = to_body(velocity, heading);
     let up = (c.altitude_gain * (h.herd_altitude_m - vs.position_m.z))
@@ -1056,14 +1059,17 @@ mod tests {
             e = e.advanced(Vec2::ZERO, truth(t), t, tau);
             if (1.5..=3.0).contains(&t) {
                 worst_filtered = worst_filtered.max((truth(t) - e.velocity_m_s).length());
-                worst_led = worst_led.max((truth(t) - e.lead_velocity_m_s(lead)).length());
+                worst_led = worst_led.max((truth(t) - e.lead_velocity_m_s(lead, 2.0)).length());
             }
         }
         // The filter trails a ramp by about a·τ; the lead makes that up.
         assert!((worst_filtered - 0.5).abs() < 0.1, "{worst_filtered}");
         assert!(worst_led < 0.15, "{worst_led}");
         // Once steady the lead adds nothing.
-        assert!((e.lead_velocity_m_s(lead) - 3.0 * Vec2::X).length() < 0.05, "{e:?}");
+        assert!((e.lead_velocity_m_s(lead, 2.0) - 3.0 * Vec2::X).length() < 0.05, "{e:?}");
+        // A jump of the measurement is not an acceleration the lead may follow.
+        let jumped = HerdEstimate { acceleration_m_s2: 40.0 * Vec2::Y, ..e };
+        assert!((jumped.lead_velocity_m_s(lead, 2.0) - e.velocity_m_s).length() <= 1.0 + 1e-5);
         // A stale or repeated sighting moves only the position.
         let same = e.advanced(Vec2::ONE, Vec2::ZERO, e.stamp_s, tau);
         assert_eq!((same.position_m, same.velocity_m_s), (Vec2::ONE, e.velocity_m_s));
