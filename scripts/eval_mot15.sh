@@ -3,17 +3,17 @@
 #
 # usage: scripts/eval_mot15.sh [--sort] [--set key=value ...]
 #   --sort         also run and score the SORT-like baseline (scripts/eval_mot15.py sort); with
-#                  SORT's defaults it reproduces the figures in shared/data/mot15/README.md.
+#                  SORT's defaults it reproduces the figures in tests/data/mot15/README.md.
 #   --set k=v      override one [association] key for this run (TOML value), e.g. max_age_frames=5.
 # environment:
-#   EHC_MOT15_DIR     data (default: shared/data/mot15 beside the repository)
+#   EHC_MOT15_DIR     data (default: tests/data/mot15, the six sequences shipped for the tests)
 #   CARGO_TARGET_DIR  cargo's target folder (default: target/)
 #   EHC_EVAL_OUT      where result files go (default: out/mot15/)
 # Prints HOTA, MOTA, IDF1, ID switches, FP, FN (and MOTP, MT, ML, Frag) per sequence and combined.
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-MOT_DIR=${EHC_MOT15_DIR:-$ROOT/../shared/data/mot15}
+MOT_DIR=${EHC_MOT15_DIR:-$ROOT/tests/data/mot15}
 OUT=${EHC_EVAL_OUT:-$ROOT/out/mot15}
 VENV=$ROOT/.venv
 

@@ -10,7 +10,7 @@
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-MOT_DIR=${EHC_MOT15_DIR:-$ROOT/../shared/data/mot15}
+MOT_DIR=${EHC_MOT15_DIR:-$ROOT/tests/data/mot15}
 OUT=${EHC_EVAL_OUT:-$ROOT/out/mot15-loo}
 mkdir -p "$OUT"
 

@@ -31,35 +31,44 @@ fi
 
 # ONNX Runtime for the detector: Debian has no package, so take the shared library out of the
 # PyPI `onnxruntime` wheel (CPU build; it needs only libc and libstdc++). The wheel is pinned by
-# URL and SHA-256 per architecture; nothing is downloaded when the library is already there.
-# On a Jetson use NVIDIA's onnxruntime-gpu build instead and point `detector.onnxruntime_library`
-# (or ORT_DYLIB_PATH) at it: see docs in plugins/ehc_detector/src/runtime.rs.
+# name, version, platform and SHA-256 per architecture and fetched with `pip download`, so the
+# user's pip configuration (index, mirror, proxy) applies; nothing is downloaded when the library
+# is already there. On a Jetson use NVIDIA's onnxruntime-gpu build instead and point
+# `detector.onnxruntime_library` (or ORT_DYLIB_PATH) at it: see docs/jetson.md.
 ort_version="1.32.0"
 ort_dir="vendor/onnxruntime"
 ort_lib="$ort_dir/libonnxruntime.so.$ort_version"
 if [ ! -f "$ort_lib" ]; then
     case "$(uname -m)" in
         x86_64)
-            ort_url="https://files.pythonhosted.org/packages/1d/46/e6f356c9539d2eed44126de3421a81e217da2ad91b22dc11b379cb1e384f/onnxruntime-1.32.0-cp311-cp311-manylinux_2_28_x86_64.whl"
+            ort_platform="manylinux_2_28_x86_64"
             ort_sha="5a34fc4dfeb5a7b4a74c95dcba1e773d722abda720b474edf1b0c419dc6d163d" ;;
         aarch64)
-            ort_url="https://files.pythonhosted.org/packages/b7/30/103820b32e9dc1d1fcfc5b519fd2de5bd699d25a25895caf5d726350d1b5/onnxruntime-1.32.0-cp311-cp311-manylinux_2_28_aarch64.whl"
+            ort_platform="manylinux_2_28_aarch64"
             ort_sha="2303372a85299b6757b0e11e1cbf13e410ddf7e10c37f4b37e99d1c90e7daf7c" ;;
         *)
             echo "setup: no pinned onnxruntime wheel for $(uname -m); set ORT_DYLIB_PATH to your own libonnxruntime.so" >&2
             exit 1 ;;
     esac
-    echo "setup: fetching ONNX Runtime $ort_version (PyPI wheel) into $ort_dir" >&2
+    echo "setup: fetching ONNX Runtime $ort_version (PyPI wheel, $ort_platform) into $ort_dir" >&2
     mkdir -p "$ort_dir"
-    wheel="$ort_dir/onnxruntime-$ort_version.whl.part"
-    curl --fail --location --silent --show-error --retry 3 -o "$wheel" "$ort_url"
-    if ! echo "$ort_sha  $wheel" | sha256sum --check --status; then
-        echo "setup: $wheel does not have the pinned SHA-256 $ort_sha; not using it" >&2
-        rm -f "$wheel"
+    download_dir=$(mktemp -d "$ort_dir/download.XXXXXX")
+    trap 'rm -rf "$download_dir"' EXIT
+    python3 -m pip download --quiet --disable-pip-version-check --no-input \
+        "onnxruntime==$ort_version" --no-deps --only-binary=:all: \
+        --platform "$ort_platform" --python-version 3.11 --implementation cp --abi cp311 \
+        -d "$download_dir" || {
+        echo "setup: 'pip download onnxruntime==$ort_version' failed (python3 -m pip is needed; scripts/apt-packages.txt)" >&2
+        exit 1
+    }
+    wheel="$download_dir/onnxruntime-$ort_version-cp311-cp311-$ort_platform.whl"
+    if [ ! -f "$wheel" ] || ! echo "$ort_sha  $wheel" | sha256sum --check --status; then
+        echo "setup: $wheel is missing or does not have the pinned SHA-256 $ort_sha; not using it" >&2
         exit 1
     fi
     unzip -q -o -j "$wheel" "onnxruntime/capi/libonnxruntime.so.$ort_version" -d "$ort_dir"
-    rm -f "$wheel"
+    rm -rf "$download_dir"
+    trap - EXIT
     echo "setup: ONNX Runtime at $ort_lib" >&2
 fi
 

@@ -108,7 +108,7 @@ fn tag_budget_prints_the_papers_figures() {
 }
 
 fn mot15(seq: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/mot15").join(seq)
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/mot15").join(seq)
 }
 
 #[test]
