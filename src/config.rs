@@ -155,6 +155,11 @@ pub fn default_config_path() -> PathBuf {
     project_root().join("configs/default.toml")
 }
 
+/// `configs/cost.toml` under [`project_root`].
+pub fn default_cost_path() -> PathBuf {
+    project_root().join("configs/cost.toml")
+}
+
 /// `configs/scenarios/default.toml` under [`project_root`].
 pub fn default_scenario_path() -> PathBuf {
     project_root().join("configs/scenarios/default.toml")

@@ -5,6 +5,7 @@
 //! map. The CLI (`src/main.rs`) is a thin layer over [`run::run_scenario`].
 //!
 //! * [`config`] — the whole configuration, `configs/default.toml` + a scenario overlay.
+//! * [`cost`] — `ehc cost`: the annual cost table and the cost of simulated operations.
 //! * [`app`] — the autonomy plugins (shared by every backend) plus the simulated backend.
 //! * [`campaign`] — `ehc campaign`: randomized runs in parallel, `summary.json` and plots.
 //! * [`record`] — outcome metrics and `trajectories.csv` from the simulator's ground truth.
@@ -22,6 +23,7 @@
 pub mod app;
 pub mod campaign;
 pub mod config;
+pub mod cost;
 pub mod detect;
 pub mod hardware;
 pub mod logging;

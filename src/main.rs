@@ -189,6 +189,16 @@ enum Command {
         #[arg(long)]
         bench: bool,
     },
+    /// Print what the system costs a year against human-piloted drones (configs/cost.toml) and,
+    /// with --campaign, what the simulated operations cost per night and per expelled intrusion.
+    Cost {
+        /// Overlay on configs/cost.toml (name only the keys you change)
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// A campaign's output folder (its summary.json): each run one night with one intrusion
+        #[arg(long, value_name = "DIR")]
+        campaign: Option<PathBuf>,
+    },
     /// Print the elephant collar's power budget and battery life for a duty cycle.
     TagBudget {
         /// Configuration to read `[sim.tags]` from [default: configs/default.toml]
@@ -512,6 +522,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+        Command::Cost { config, campaign } => run_cost(config.as_deref(), campaign.as_deref()),
         Command::TagBudget { config, scenario, awake_hours, report_rate } => {
             let base = config.unwrap_or_else(default_config_path);
             let cfg = load(&base, scenario.as_deref())?;
@@ -528,6 +539,36 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
     }
+}
+
+fn run_cost(overlay: Option<&std::path::Path>, campaign: Option<&std::path::Path>) -> anyhow::Result<()> {
+    use ehc::cost;
+    let c = cost::load(&ehc::config::default_cost_path(), overlay)?;
+    let annual = cost::annual_cost(&c);
+    print!("{}", cost::format_annual(&c, &annual));
+    if let Some(dir) = campaign {
+        let ops = cost::operations_from_campaign(dir)?;
+        let o = cost::operations_cost(&c, &annual, &ops);
+        let cur = &c.currency;
+        println!(
+            "simulated operations ({}): {} nights, {} intrusions, {} expelled, {:.2} flight hours, {:.2} pack cycles",
+            dir.display(),
+            ops.nights,
+            ops.intrusions,
+            ops.expelled,
+            ops.flight_hours,
+            ops.pack_cycles
+        );
+        println!(
+            "cost: {cur} {:.2} fixed share + {:.2} battery wear + {:.2} motor wear; {cur} {:.2} per night",
+            o.fixed, o.battery_wear, o.motor_wear, o.per_night
+        );
+        match o.per_expelled_intrusion {
+            Some(x) => println!("per expelled intrusion: {cur} {x:.2}"),
+            None => println!("per expelled intrusion: undefined (none expelled)"),
+        }
+    }
+    Ok(())
 }
 
 fn print_tag_budget(tags: &ehc_sim::tag_device::TagsConfig) {

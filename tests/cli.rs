@@ -206,3 +206,18 @@ fn campaign_writes_a_summary_and_plots() {
     let o = ehc(&["campaign", "--runs", "0", "--out", out.to_str().unwrap()]);
     assert_clean_failure(&o, &["--runs"]);
 }
+
+#[test]
+fn cost_reproduces_the_papers_annual_table_and_rejects_a_bad_overlay() {
+    let o = ehc(&["cost"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("drones (3 kits): USD 3484.5 a year"), "{text}");
+    assert!(text.contains("collars (10): USD 695.0 a year"), "{text}");
+    assert!(text.contains("total: USD 4679.5 a year"), "{text}");
+    assert!(text.contains("against USD 15000.0 a year for human-piloted drones: 68.8% saved"), "{text}");
+    let dir = common::temp_dir("cli-cost");
+    let bad = dir.join("cost.toml");
+    std::fs::write(&bad, "[cost]\ndrones = 3\nnights = 2\n").unwrap();
+    assert_clean_failure(&ehc(&["cost", "--config", bad.to_str().unwrap()]), &["cost.toml", "nights"]);
+}
