@@ -2,13 +2,13 @@
 //! in one app, on a synthetic textured box moving over a background that pans with the camera;
 //! detections only every third frame (the paper's N = 3), flow in between. And `ehc track
 //! --images` on the same scene written as a MOTChallenge-layout PNG sequence.
-mod common;
+use crate::common;
 
-use common::ehc;
+use crate::common::ehc;
 use std::fmt::Write as _;
 
 use bevy::prelude::*;
-use common::scene::{H, Scene, W, iou};
+use crate::common::scene::{H, Scene, W, iou};
 use ehc_association::{AssociationPlugin, AssociationState, AssociationSystems};
 use ehc_core::prelude::*;
 use ehc_tracker::sequence::write_rgb;

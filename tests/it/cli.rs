@@ -1,9 +1,9 @@
 //! The `ehc` command line: a normal run, and clear errors (never a panic) for bad input.
-mod common;
+use crate::common;
 
 use std::process::Output;
 
-use common::ehc;
+use crate::common::ehc;
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

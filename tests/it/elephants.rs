@@ -1,8 +1,7 @@
 //! Elephant families: cohesion, flight from a buzzing drone, King 2007 reaction statistics.
-mod common;
 
 use bevy::prelude::*;
-use common::config_from;
+use crate::common::config_from;
 use ehc::run::Simulation;
 
 fn centroid(sim: &Simulation) -> Vec2 {

@@ -9,7 +9,7 @@
 //!
 //! pymavlink comes from `scripts/setup.sh` (`vendor/pymavlink-venv`) or `EHC_PYTHON`; without it
 //! the test fails naming the setup script.
-mod common;
+use crate::common;
 
 use std::fs::File;
 use std::io::Write;

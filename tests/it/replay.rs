@@ -1,11 +1,11 @@
 //! `ehc replay` on Debian opencv-doc's vtest.avi (people walking): the real detector and the
 //! flow tracker write an annotated video and MOTChallenge results, and print the FPS; errors
 //! name the file.
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 
-use common::{VTEST, ehc, text};
+use crate::common::{VTEST, ehc, text};
 
 #[test]
 fn replay_tracks_people_in_vtest_and_writes_video_results_and_fps() {

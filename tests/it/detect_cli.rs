@@ -1,9 +1,9 @@
 //! `ehc detect` on a real image and video (Debian opencv-doc's vtest.avi), and its errors.
-mod common;
+use crate::common;
 
 use std::path::Path;
 
-use common::{VTEST, ehc, text};
+use crate::common::{VTEST, ehc, text};
 
 #[test]
 fn detect_on_an_image_writes_the_annotated_image_and_mot_detections() {

@@ -1,5 +1,5 @@
 //! Two runs with the same seed are identical in every simulated quantity; another seed differs.
-mod common;
+use crate::common;
 
 use ehc::config::load_scenario;
 use ehc::run::{RunOptions, run_scenario};

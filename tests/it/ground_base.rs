@@ -1,7 +1,7 @@
 //! Closed loop in simulation: an elephant's collar wakes near the farm, reports over the lossy
 //! XBee link, the ground base raises one intrusion when it enters and one when it leaves; forged
 //! and replayed packets are rejected.
-mod common;
+use crate::common;
 
 use bevy::prelude::*;
 use ehc::run::Simulation;

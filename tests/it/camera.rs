@@ -1,6 +1,6 @@
 //! The simulated camera in the app (`CameraFrame` in `Sense`) and `ehc render`'s MOTChallenge
 //! output. Small frames and ground tiles keep these fast.
-mod common;
+use crate::common;
 
 use std::process::Command;
 

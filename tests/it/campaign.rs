@@ -1,6 +1,6 @@
 //! `ehc campaign`: the randomization, and a CI-sized campaign of the default scenario that must
 //! expel at least 95% of its intrusions within the safety bounds.
-mod common;
+use crate::common;
 
 use ehc::campaign::{CampaignOptions, randomized, run_campaign};
 use ehc::config::load_scenario;

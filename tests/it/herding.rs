@@ -1,7 +1,7 @@
 //! The herding mission end to end on the simulated world: the default sortie expels its family,
 //! and each failsafe, triggered on purpose, ends with the drone on the ground, safe, and the
 //! reason in the report.
-mod common;
+use crate::common;
 
 use ehc::config::{EhcConfig, load_scenario};
 use ehc::report::RunReport;

@@ -1,6 +1,5 @@
 //! The simulated drone GPS, end to end: NMEA GGA sentences from the simulator, parsed by
 //! `ehc_gps` into `GpsFix` messages that agree with the ground truth within the receiver's noise.
-mod common;
 
 use bevy::prelude::*;
 use ehc::run::Simulation;

@@ -6,7 +6,6 @@
 //! detector looked at its tile. The track must overlap the renderer's ground-truth box with
 //! IoU ≥ 0.5 in at least 90% of the frames, keep one identity, and take most in-between boxes
 //! from flow.
-mod common;
 
 use bevy::prelude::*;
 use ehc::run::Simulation;

@@ -1,0 +1,21 @@
+//! ehc's integration tests, one module per subject, linked into one test binary so the suite
+//! links Bevy, rapier and OpenCV once (`cargo test --test it`; filter by module path, e.g.
+//! `cargo test --test it herding::`).
+mod common;
+
+mod architecture;
+mod camera;
+mod campaign;
+mod cli;
+mod closed_loop_tracking;
+mod configs;
+mod detect_cli;
+mod determinism;
+mod drone_dynamics;
+mod elephants;
+mod ground_base;
+mod hardware_run;
+mod herding;
+mod replay;
+mod sensors;
+mod tracking;
