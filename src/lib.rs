@@ -6,13 +6,15 @@
 //!
 //! * [`config`] — the whole configuration, `configs/default.toml` + a scenario overlay.
 //! * [`app`] — the autonomy plugins (shared by every backend) plus the simulated backend.
-//! * [`campaign`] — `ehc campaign`: randomized runs in parallel, `summary.json` and plots.
+//! * [`campaign`] — `ehc campaign`: randomized runs in parallel, sharded, resumable and merged;
+//!   `summary.json` and plots.
 //! * [`record`] — outcome metrics and `trajectories.csv` from the simulator's ground truth.
 //! * [`report`] — `report.json`.
 //! * [`plot`] — `map.png`.
 //! * [`hardware`] — `ehc run`: the same autonomy against MAVLink, the serial XBee, a camera and
 //!   a sound player.
 //! * [`logging`] — the CLI's `log` backend (stderr, `EHC_LOG`).
+//! * [`output`] — every output file written under a temporary name and renamed into place.
 //! * [`detect`] — `ehc detect` and `ehc bench detector`: the real network on an image or video.
 //! * [`render`] — `ehc render`: the simulated camera's frames and ground truth, MOTChallenge layout.
 //! * [`replay`] — `ehc replay`: the real detector and the tracker on recorded footage, at full speed.
@@ -25,6 +27,7 @@ pub mod config;
 pub mod detect;
 pub mod hardware;
 pub mod logging;
+pub mod output;
 pub mod plot;
 pub mod record;
 pub mod render;

@@ -41,6 +41,10 @@ enum Command {
         /// With --bench: how many runs to time
         #[arg(long, value_name = "N", default_value_t = 3)]
         repeat: u32,
+        /// Exit 0 even when the vehicle crashed or a safety bound broke (research sweeps); the
+        /// report still lists the violations
+        #[arg(long)]
+        allow_unsafe: bool,
     },
     /// Run the autonomy on the drone against real devices: the MAVLink flight controller, the
     /// serial XBee, the camera and the sound player (configs/jetson.toml). Writes events.jsonl
@@ -64,8 +68,13 @@ enum Command {
         once: bool,
     },
     /// Run many randomized intrusions of a scenario in parallel and summarise them
-    /// (summary.json, histograms, a map of all tracks).
+    /// (summary.json, histograms, a map of all tracks). Each finished run is appended to
+    /// DIR/runs.jsonl at once; Ctrl-C / SIGTERM stops cleanly (finished runs kept, their summary
+    /// written) and --resume continues. `ehc campaign merge` joins shards.
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
     Campaign {
+        #[command(subcommand)]
+        action: Option<CampaignAction>,
         /// Scenario file, overlaid on the base configuration; its `[campaign]` gives the ranges
         /// [default: configs/scenarios/default.toml]
         #[arg(long, value_name = "FILE")]
@@ -73,18 +82,34 @@ enum Command {
         /// Base configuration with every parameter [default: configs/default.toml]
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
-        /// Number of runs
-        #[arg(long, value_name = "N")]
-        runs: usize,
+        /// Number of runs of the whole campaign (every shard is given the same number)
+        #[arg(long, value_name = "N", required = true)]
+        runs: Option<usize>,
         /// Seed of the first run (run i uses seed + i) [default: the scenario's `core.seed`]
         #[arg(long, value_name = "S")]
         seed: Option<u64>,
         /// Runs in parallel [default: the number of cores]
         #[arg(long, value_name = "J")]
         jobs: Option<usize>,
-        /// Output directory (created if missing)
+        /// Output directory (created if missing; one holding an earlier campaign is refused
+        /// unless --resume)
         #[arg(long, value_name = "DIR", default_value = "out/campaign")]
         out: PathBuf,
+        /// Simulated duration limit of each run in seconds (overrides `scenario.duration_s`)
+        #[arg(long, value_name = "S")]
+        duration: Option<f64>,
+        /// Run only shard K of N (K from 0): runs K*R/N to (K+1)*R/N-1. `auto`: from a Slurm
+        /// array (SLURM_ARRAY_TASK_ID/COUNT) or a Kubernetes Indexed Job (JOB_COMPLETION_INDEX
+        /// and EHC_SHARD_COUNT)
+        #[arg(long, value_name = "K/N|auto")]
+        shard: Option<String>,
+        /// Continue the campaign in DIR: skip the runs already recorded (it must be the same
+        /// scenario, configuration, seed, run count and shard); an empty DIR just starts
+        #[arg(long)]
+        resume: bool,
+        /// Write summary.json only, no plots (shards that will be merged)
+        #[arg(long)]
+        no_plots: bool,
     },
     /// Track MOTChallenge detections and write MOTChallenge results: Kalman + association on the
     /// detections alone, or, with --images, the full optical-flow pipeline on the frames.
@@ -207,6 +232,29 @@ enum Command {
 }
 
 #[derive(Subcommand)]
+enum CampaignAction {
+    /// Join the shards of one campaign (checked: same configuration, seeds disjoint and
+    /// complete) into DIR with the summary.json and plots one machine would have written.
+    Merge {
+        /// The shards' output folders
+        #[arg(value_name = "SHARD_DIR", required = true)]
+        dirs: Vec<PathBuf>,
+        /// Where the merged campaign goes (created; must not hold an earlier campaign)
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Scenario file [default: the one the shards recorded in campaign.json]
+        #[arg(long, value_name = "FILE")]
+        scenario: Option<PathBuf>,
+        /// Base configuration [default: the one the shards recorded]
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Write summary.json only, no plots
+        #[arg(long)]
+        no_plots: bool,
+    },
+}
+
+#[derive(Subcommand)]
 enum BenchTarget {
     /// The detector: per-tile latency, tiles per second, pre/post-processing and scheduler cost.
     Detector {
@@ -220,17 +268,64 @@ enum BenchTarget {
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
     },
+    /// `ehc campaign merge` at scale: synthetic per-run records in shard folders, merged (time,
+    /// peak memory); nothing is simulated.
+    CampaignMerge {
+        /// Synthetic runs
+        #[arg(long, value_name = "N", default_value_t = 100_000)]
+        runs: usize,
+        /// Shard folders they are spread over
+        #[arg(long, value_name = "N", default_value_t = 50)]
+        shards: usize,
+        /// Where the shards and the merged folder go (emptied first)
+        #[arg(long, value_name = "DIR", default_value = "out/bench-campaign-merge")]
+        out: PathBuf,
+        /// Merge without the plots
+        #[arg(long)]
+        no_plots: bool,
+    },
 }
 
 fn main() -> ExitCode {
     ehc::logging::init();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.downcast_ref::<Interrupted>().is_some() => {
+            eprintln!("{}", error_chain(&e));
+            ExitCode::from(130)
+        }
         Err(e) => {
             eprintln!("error: {}", error_chain(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// A command stopped by SIGINT/SIGTERM after writing what it had (exit status 130).
+#[derive(Debug)]
+struct Interrupted(String);
+
+impl std::fmt::Display for Interrupted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Interrupted {}
+
+/// A flag set by the first SIGINT/SIGTERM; a second one exits at once (status 130).
+fn stop_on_signals() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    use std::sync::atomic::Ordering;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::Relaxed) {
+            std::process::exit(130);
+        }
+        eprintln!("stopping: finishing the outputs (a second Ctrl-C exits at once)");
+    })
+    .context("cannot install the SIGINT/SIGTERM handler")?;
+    Ok(stop)
 }
 
 /// `WxH`, both 16..=8192.
@@ -263,7 +358,7 @@ fn error_chain(e: &anyhow::Error) -> String {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Sim { scenario, config, seed, out, duration, bench, repeat } => {
+        Command::Sim { scenario, config, seed, out, duration, bench, repeat, allow_unsafe } => {
             let base = config.unwrap_or_else(default_config_path);
             let scenario = scenario.unwrap_or_else(default_scenario_path);
             let mut cfg = load(&base, Some(&scenario))?;
@@ -287,6 +382,7 @@ fn run(cli: Cli) -> Result<()> {
                 duration_s: duration,
                 progress: std::io::stderr().is_terminal(),
                 echo_events: true,
+                stop: Some(stop_on_signals()?),
             };
             let output = run_scenario(&cfg, &options)?;
             let r = &output.report;
@@ -307,6 +403,21 @@ fn run(cli: Cli) -> Result<()> {
             );
             for f in &output.files {
                 println!("wrote {}", f.display());
+            }
+            if r.ended_because == "interrupted" {
+                return Err(Interrupted(format!(
+                    "interrupted at {:.1} s simulated; the outputs in {} end there",
+                    r.sim_seconds,
+                    out.display()
+                ))
+                .into());
+            }
+            if !r.safety_violations.is_empty() {
+                let what = r.safety_violations.join("; ");
+                if !allow_unsafe {
+                    anyhow::bail!("the run was unsafe: {what} (--allow-unsafe exits 0 all the same)");
+                }
+                eprintln!("unsafe run (allowed by --allow-unsafe): {what}");
             }
             Ok(())
         }
@@ -355,7 +466,24 @@ fn run(cli: Cli) -> Result<()> {
             println!("wrote {} and {}", out.join("events.jsonl").display(), out.join("run.json").display());
             Ok(())
         }
-        Command::Campaign { scenario, config, runs, seed, jobs, out } => {
+        Command::Campaign {
+            action: Some(CampaignAction::Merge { dirs, out, scenario, config, no_plots }),
+            ..
+        } => merge_command(&dirs, &out, scenario, config, !no_plots),
+        Command::Campaign {
+            action: None,
+            scenario,
+            config,
+            runs,
+            seed,
+            jobs,
+            out,
+            duration,
+            shard,
+            resume,
+            no_plots,
+        } => {
+            let runs = runs.unwrap_or(0);
             anyhow::ensure!(runs >= 1, "--runs must be at least 1");
             // Hundreds of runs: each run's routine news (ground-base alerts) would bury the
             // progress bar; warnings and errors still show (EHC_LOG overrides).
@@ -364,46 +492,57 @@ fn run(cli: Cli) -> Result<()> {
             }
             let base = config.unwrap_or_else(default_config_path);
             let scenario = scenario.unwrap_or_else(default_scenario_path);
-            let cfg = load(&base, Some(&scenario))?;
+            let mut cfg = load(&base, Some(&scenario))?;
+            if let Some(d) = duration {
+                anyhow::ensure!(
+                    d.is_finite() && (1.0..=7.0 * 86_400.0).contains(&d),
+                    "--duration must be 1 s to 7 days, got {d}"
+                );
+                cfg.scenario.duration_s = d;
+            }
             let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             anyhow::ensure!(jobs >= 1, "--jobs must be at least 1");
+            let shard = match shard.as_deref() {
+                None => None,
+                Some("auto") => Some(ehc::campaign::Shard::from_env(|k| std::env::var(k).ok())?),
+                Some(text) => Some(ehc::campaign::Shard::parse(text)?),
+            };
             let options = ehc::campaign::CampaignOptions {
                 runs,
                 seed: seed.unwrap_or(cfg.core.seed),
                 jobs,
-                out_dir: Some(out),
+                out_dir: out.clone(),
                 progress: std::io::stderr().is_terminal(),
+                shard,
+                resume,
+                plots: !no_plots,
+                stop: Some(stop_on_signals()?),
+                scenario_file: Some(scenario),
+                config_file: Some(base),
+                duration_s: duration,
             };
-            let started = std::time::Instant::now();
             let output = ehc::campaign::run_campaign(&cfg, &options)?;
             let s = &output.summary;
-            let secs = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0} s"));
+            print_campaign_summary(s);
             println!(
-                "{}: {} runs from seed {} in {:.0} s: {} expelled ({:.1}%, 95% CI {:.1}-{:.1}%), median time to expel {}, p90 {}",
-                s.scenario,
-                s.runs,
-                s.seed,
-                started.elapsed().as_secs_f64(),
-                s.expelled,
-                100.0 * s.success_rate,
-                100.0 * s.success_rate_95[0],
-                100.0 * s.success_rate_95[1],
-                secs(s.median_time_to_expel_s),
-                secs(s.p90_time_to_expel_s)
-            );
-            println!(
-                "min drone-elephant distance {}, lowest battery {}, below reserve {}, crashes {}, errors {}, failsafes {:?}, median trajectory match {} (mean stand-off error {})",
-                s.min_distance_m.map_or("-".into(), |d| format!("{d:.1} m")),
-                s.battery_min.map_or("-".into(), |b| format!("{:.0}%", 100.0 * b)),
-                s.below_reserve,
-                s.crashes,
-                s.errors,
-                s.failsafes,
-                s.median_trajectory_match.map_or("-".into(), |m| format!("{:.0}%", 100.0 * m)),
-                s.median_standoff_error_m.map_or("-".into(), |m| format!("{m:.2} m"))
+                "ran {} runs ({} already recorded) in {:.0} s on {} threads: {}",
+                output.ran,
+                output.resumed,
+                output.wall_seconds,
+                output.threads,
+                output.runs_per_core_hour().map_or("-".into(), |r| format!("{r:.0} runs per core-hour"))
             );
             for f in &output.files {
                 println!("wrote {}", f.display());
+            }
+            if output.interrupted {
+                return Err(Interrupted(format!(
+                    "interrupted: {} of {} runs recorded in {}; `--resume` (same arguments) runs the rest",
+                    s.runs,
+                    s.planned_runs,
+                    out.display()
+                ))
+                .into());
             }
             Ok(())
         }
@@ -472,6 +611,30 @@ fn run(cli: Cli) -> Result<()> {
             let cfg = load(&config.unwrap_or_else(default_config_path), None)?;
             ehc::detect::bench_detector(&cfg.detector, image.as_deref(), tiles)
         }
+        Command::Bench { what: BenchTarget::CampaignMerge { runs, shards, out, no_plots } } => {
+            anyhow::ensure!(runs >= 1 && shards >= 1, "--runs and --shards must be at least 1");
+            let cfg = load(&default_config_path(), Some(&default_scenario_path()))?;
+            if out.exists() {
+                std::fs::remove_dir_all(&out).with_context(|| format!("cannot empty {}", out.display()))?;
+            }
+            let started = std::time::Instant::now();
+            ehc::campaign::bench::write_synthetic_shards(&out, &cfg, runs, shards, 1)?;
+            let written = started.elapsed().as_secs_f64();
+            let dirs: Vec<PathBuf> = (0..shards).map(|k| out.join(format!("shard-{k}"))).collect();
+            let started = std::time::Instant::now();
+            let merged = ehc::campaign::merge_campaigns(&dirs, &cfg, &out.join("merged"), !no_plots)?;
+            let merge_s = started.elapsed().as_secs_f64();
+            println!(
+                "{runs} synthetic records in {shards} shards written in {written:.1} s; merged ({}) in {merge_s:.2} s: {:.0} records/s",
+                if no_plots { "summary only" } else { "summary and plots" },
+                merged.folder.summary.runs as f64 / merge_s
+            );
+            match peak_rss_bytes() {
+                Some(b) => println!("peak memory (VmHWM) {:.1} MB", b as f64 / 1e6),
+                None => println!("peak memory: unknown on this platform"),
+            }
+            Ok(())
+        }
         Command::Render { scenario, config, seed, frames, skip, out, overlay, bench } => {
             let base = config.unwrap_or_else(default_config_path);
             let scenario =
@@ -530,6 +693,71 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
+fn print_campaign_summary(s: &ehc::campaign::CampaignSummary) {
+    let secs = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0} s"));
+    println!(
+        "{}: {} runs from seed {}{}: {} expelled ({:.1}%, 95% CI {:.1}-{:.1}%), median time to expel {}, p90 {}",
+        s.scenario,
+        s.runs,
+        s.seed,
+        s.shard.map_or(String::new(), |k| format!(" (shard {k})")),
+        s.expelled,
+        100.0 * s.success_rate,
+        100.0 * s.success_rate_95[0],
+        100.0 * s.success_rate_95[1],
+        secs(s.median_time_to_expel_s),
+        secs(s.p90_time_to_expel_s)
+    );
+    println!(
+        "min drone-elephant distance {}, lowest battery {}, below reserve {}, crashes {}, errors {}, failsafes {:?}, median trajectory match {} (mean stand-off error {})",
+        s.min_distance_m.map_or("-".into(), |d| format!("{d:.1} m")),
+        s.battery_min.map_or("-".into(), |b| format!("{:.0}%", 100.0 * b)),
+        s.below_reserve,
+        s.crashes,
+        s.errors,
+        s.failsafes,
+        s.median_trajectory_match.map_or("-".into(), |m| format!("{:.0}%", 100.0 * m)),
+        s.median_standoff_error_m.map_or("-".into(), |m| format!("{m:.2} m"))
+    );
+}
+
+/// `ehc campaign merge`: the configuration is the one given, else the one the first shard
+/// recorded (its files, reloaded; the hash check catches a file changed since).
+fn merge_command(
+    dirs: &[PathBuf],
+    out: &std::path::Path,
+    scenario: Option<PathBuf>,
+    config: Option<PathBuf>,
+    plots: bool,
+) -> Result<()> {
+    if std::env::var_os("EHC_LOG").is_none() {
+        log::set_max_level(log::LevelFilter::Warn);
+    }
+    let first = dirs.first().context("merge: give at least one shard folder")?;
+    let manifest = ehc::campaign::records::Manifest::read(first)?;
+    let base = config.or(manifest.config_file.clone()).unwrap_or_else(default_config_path);
+    let scenario = scenario.or(manifest.scenario_file.clone()).unwrap_or_else(default_scenario_path);
+    let mut cfg = load(&base, Some(&scenario))?;
+    if let Some(d) = manifest.duration_s {
+        cfg.scenario.duration_s = d;
+    }
+    let started = std::time::Instant::now();
+    let merged = ehc::campaign::merge_campaigns(dirs, &cfg, out, plots)?;
+    print_campaign_summary(&merged.folder.summary);
+    let runs = merged.folder.summary.runs;
+    println!(
+        "merged {} shards in {:.1} s; the runs took {:.0} core-seconds: {:.0} runs per core-hour",
+        merged.shards,
+        started.elapsed().as_secs_f64(),
+        merged.run_seconds,
+        if merged.run_seconds > 0.0 { runs as f64 * 3600.0 / merged.run_seconds } else { 0.0 }
+    );
+    for f in &merged.files {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
 fn print_tag_budget(tags: &ehc_sim::tag_device::TagsConfig) {
     let p = &tags.power;
     let duty = tags.duty_cycle();
@@ -562,7 +790,7 @@ fn print_tag_budget(tags: &ehc_sim::tag_device::TagsConfig) {
 }
 
 fn bench_sim(cfg: &ehc::config::EhcConfig, duration: Option<f64>, repeat: u32) -> Result<()> {
-    let options = RunOptions { out_dir: None, duration_s: duration, progress: false, echo_events: false };
+    let options = RunOptions { out_dir: None, duration_s: duration, ..RunOptions::default() };
     let mut factors = Vec::new();
     for i in 0..repeat.max(1) {
         let output = run_scenario(cfg, &options).context("benchmark run")?;

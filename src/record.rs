@@ -1,7 +1,6 @@
 //! Recording a simulated run: outcome metrics, the trajectory log and the mission's events, all
 //! taken from the simulator's ground truth after every physics step.
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 
 use bevy::prelude::*;
 use ehc_core::prelude::*;
@@ -69,6 +68,9 @@ pub const EXPEL_TOLERANCE_M: f32 = 20.0;
 pub const CRASH_VERTICAL_M_S: f32 = 3.0;
 /// Tilt that counts as a crash (loss of control), degrees.
 pub const CRASH_TILT_DEG: f32 = 70.0;
+/// The closest the drone may come to an elephant, metres (3-D): a safety bound of every run
+/// (`ehc sim` exits non-zero past it); herding stands off well beyond it.
+pub const MIN_ELEPHANT_DISTANCE_M: f32 = 10.0;
 
 /// Herding-time bookkeeping of the trajectory match.
 #[derive(Debug, Clone, Default)]
@@ -116,9 +118,11 @@ pub struct RunRecorder {
     herding: HerdingTally,
 }
 
-/// Writes `trajectories.csv` rows.
+/// Writes `trajectories.csv` rows, under the file's temporary name until
+/// [`finish`](TrajectoryWriter::finish): rows are written whole between steps, so a run stopped
+/// by a signal ends on a whole row; a process killed outright leaves only the temporary file.
 pub struct TrajectoryWriter {
-    out: BufWriter<File>,
+    out: crate::output::AtomicFile,
     every_steps: u64,
 }
 
@@ -127,9 +131,8 @@ pub const TRAJECTORY_HEADER: &str =
     "time_s,entity,id,family,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,yaw_rad,state,battery_remaining";
 
 impl TrajectoryWriter {
-    /// A writer on `file`, keeping one row per entity every `every_steps` steps.
-    pub fn new(file: File, every_steps: u64) -> std::io::Result<Self> {
-        let mut out = BufWriter::new(file);
+    /// A writer on `out`, keeping one row per entity every `every_steps` steps.
+    pub fn new(mut out: crate::output::AtomicFile, every_steps: u64) -> std::io::Result<Self> {
         writeln!(out, "{TRAJECTORY_HEADER}")?;
         Ok(Self { out, every_steps: every_steps.max(1) })
     }
@@ -181,9 +184,9 @@ impl TrajectoryWriter {
         Ok(())
     }
 
-    /// Flush to disk.
-    pub fn flush(&mut self) -> std::io::Result<()> {
-        self.out.flush()
+    /// Write out every row and rename the file into place.
+    pub fn finish(self) -> anyhow::Result<()> {
+        self.out.commit()
     }
 }
 

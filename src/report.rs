@@ -1,7 +1,28 @@
 //! `report.json`: what a run was and how it went.
 use serde::Serialize;
 
-use crate::record::{EventRecord, Outcome};
+use crate::record::{EventRecord, MIN_ELEPHANT_DISTANCE_M, Outcome};
+
+/// The safety bounds `outcome` broke, each said in words: a crash, the drone within
+/// [`MIN_ELEPHANT_DISTANCE_M`] of an elephant, the battery under the mission's landing reserve.
+pub fn safety_violations(outcome: &Outcome) -> Vec<String> {
+    let mut broken = Vec::new();
+    if outcome.crashed {
+        broken.push("crashed".to_string());
+    }
+    if let Some(d) = outcome.min_drone_elephant_distance_m.filter(|d| *d < MIN_ELEPHANT_DISTANCE_M) {
+        broken
+            .push(format!("came within {d:.1} m of an elephant (the bound is {MIN_ELEPHANT_DISTANCE_M} m)"));
+    }
+    if outcome.battery_min < outcome.battery_reserve {
+        broken.push(format!(
+            "battery down to {:.1}%, under the {:.0}% landing reserve",
+            100.0 * outcome.battery_min,
+            100.0 * outcome.battery_reserve
+        ));
+    }
+    broken
+}
 
 /// One family's flight responses.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -66,10 +87,13 @@ pub struct RunReport {
     pub wall_seconds: f64,
     /// Simulated seconds per wall-clock second (not reproducible).
     pub real_time_factor: f64,
-    /// Why the run ended: `duration` or `mission_complete`.
+    /// Why the run ended: `duration`, `mission_complete`, or `interrupted` (a stop request: the
+    /// run and its outputs end at the last whole step).
     pub ended_because: String,
     /// Outcome metrics.
     pub outcome: Outcome,
+    /// The safety bounds the run broke ([`safety_violations`]); empty for a safe run.
+    pub safety_violations: Vec<String>,
     /// Families and their flights.
     pub families: Vec<FamilyReport>,
     /// The collars' radio link.

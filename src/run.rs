@@ -1,6 +1,7 @@
 //! Running a simulated scenario to its end and writing what it produced.
-use std::fs::File;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -134,6 +135,7 @@ impl Simulation {
             wall_seconds: wall,
             real_time_factor: if wall > 0.0 { truth.time_s / wall } else { f64::INFINITY },
             ended_because: ended_because.into(),
+            safety_violations: crate::report::safety_violations(&recorder.outcome),
             outcome: recorder.outcome.clone(),
             families,
             radio,
@@ -154,6 +156,9 @@ pub struct RunOptions {
     pub progress: bool,
     /// Print mission events to stderr as they happen.
     pub echo_events: bool,
+    /// Set (by a SIGINT/SIGTERM handler) to end the run after the current step: the outputs are
+    /// written as usual, and the report says `ended_because: "interrupted"`.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 /// What a run produced.
@@ -166,11 +171,27 @@ pub struct RunOutput {
     pub files: Vec<PathBuf>,
 }
 
-fn prepare_out_dir(dir: &Path) -> Result<File> {
+/// Every file a run writes into its folder, the report last (a report names a finished run).
+pub const RUN_OUTPUTS: [&str; 6] =
+    ["trajectories.csv", "map.png", "alerts.jsonl", "tags.geojson", "tags_movebank.csv", "report.json"];
+
+/// Make `dir`, clear out an earlier run's outputs (so none of them sits beside this run's), and
+/// open `trajectories.csv` under its temporary name (which proves the folder writable).
+fn prepare_out_dir(dir: &Path) -> Result<crate::output::AtomicFile> {
     std::fs::create_dir_all(dir)
         .with_context(|| format!("cannot create output directory {}", dir.display()))?;
+    let earlier: Vec<&str> = RUN_OUTPUTS.iter().rev().copied().filter(|n| dir.join(n).exists()).collect();
+    if !earlier.is_empty() {
+        log::warn!("replacing the earlier run in {}: {}", dir.display(), earlier.join(", "));
+        for name in earlier {
+            let path = dir.join(name);
+            std::fs::remove_file(&path).with_context(|| {
+                format!("cannot replace the earlier run in {} ({})", dir.display(), path.display())
+            })?;
+        }
+    }
     let path = dir.join("trajectories.csv");
-    File::create(&path)
+    crate::output::AtomicFile::create(&path)
         .with_context(|| format!("cannot write to output directory {} ({})", dir.display(), path.display()))
 }
 
@@ -184,11 +205,13 @@ pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutpu
         anyhow::bail!("{}", missing.0);
     }
     let every_steps = (config.core.step_hz / config.output.trajectory_rate_hz).round().max(1.0) as u64;
-    if let Some(dir) = &options.out_dir {
-        let path = dir.join("alerts.jsonl");
-        let _ = std::fs::remove_file(&path);
+    // The alert log streams into its temporary name, renamed into place when the run ends.
+    let alerts = options.out_dir.as_ref().map(|dir| dir.join("alerts.jsonl"));
+    if let Some(path) = &alerts {
+        let temp = crate::output::temp_path(path);
+        let _ = std::fs::remove_file(&temp);
         let mut base = sim.app.world_mut().resource_mut::<GroundBase>();
-        base.open_alert_log(&path).with_context(|| format!("cannot create {}", path.display()))?;
+        base.open_alert_log(&temp).with_context(|| format!("cannot create {}", path.display()))?;
     }
     {
         let mut recorder = sim.app.world_mut().resource_mut::<RunRecorder>();
@@ -210,6 +233,10 @@ pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutpu
     });
     let mut ended_because = "duration";
     for i in 0..total_steps {
+        if options.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+            ended_because = "interrupted";
+            break;
+        }
         sim.step();
         if config.scenario.stop_when_landed && sim.mission_done() {
             ended_because = "mission_complete";
@@ -232,33 +259,44 @@ pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutpu
         if let Some(err) = recorder.write_error.take() {
             anyhow::bail!("writing {}: {err}", dir.join("trajectories.csv").display());
         }
-        if let Some(w) = recorder.trajectory.as_mut() {
-            w.flush().with_context(|| format!("writing {}", dir.join("trajectories.csv").display()))?;
+        if let Some(w) = recorder.trajectory.take() {
+            w.finish()?;
         }
         files.push(dir.join("trajectories.csv"));
-        let report_path = dir.join("report.json");
-        let json = serde_json::to_string_pretty(&report).context("serialising the report")?;
-        std::fs::write(&report_path, json + "\n")
-            .with_context(|| format!("writing {}", report_path.display()))?;
-        files.push(report_path);
         let map_path = dir.join("map.png");
         let history = &sim.app.world().resource::<RunRecorder>().history;
         let title = format!("ehc sim: {} (seed {})", config.scenario.name, config.core.seed);
-        draw_map(&map_path, &config.world, history, &title, config.output.map_size_px)?;
+        crate::output::write_with(&map_path, |temp| {
+            draw_map(temp, &config.world, history, &title, config.output.map_size_px)
+        })?;
         files.push(map_path);
         let base = sim.app.world().resource::<GroundBase>();
         if let Some(err) = &base.alert_log_error {
             anyhow::bail!("{err}");
         }
-        files.push(dir.join("alerts.jsonl"));
+        if let Some(path) = &alerts {
+            let temp = crate::output::temp_path(path);
+            // A run that raised no alert still writes the (empty) log.
+            if !temp.exists() {
+                std::fs::File::create(&temp).with_context(|| format!("cannot create {}", path.display()))?;
+            }
+            crate::output::write_with(path, |_| Ok(()))?;
+            files.push(path.clone());
+        }
         for (name, write) in [
             ("tags.geojson", write_geojson as fn(&Path, &[_]) -> std::io::Result<()>),
             ("tags_movebank.csv", write_movebank_csv),
         ] {
             let path = dir.join(name);
-            write(&path, &base.track).with_context(|| format!("writing {}", path.display()))?;
+            crate::output::write_with(&path, |temp| {
+                write(temp, &base.track).with_context(|| format!("writing {}", path.display()))
+            })?;
             files.push(path);
         }
+        let report_path = dir.join("report.json");
+        let json = serde_json::to_string_pretty(&report).context("serialising the report")?;
+        crate::output::write_atomic(&report_path, (json + "\n").as_bytes())?;
+        files.push(report_path);
     }
     let history = sim.app.world().resource::<RunRecorder>().history.clone();
     Ok(RunOutput { report, history, files })

@@ -34,11 +34,12 @@ fn a_ci_sized_campaign_expels_95_percent_safely() {
     let cfg = load_scenario(None).unwrap();
     let dir = common::temp_dir("campaign");
     let options =
-        CampaignOptions { runs: 20, seed: 100, jobs: 2, out_dir: Some(dir.clone()), progress: false };
+        CampaignOptions { runs: 20, seed: 100, jobs: 2, out_dir: dir.clone(), ..Default::default() };
     let out = run_campaign(&cfg, &options).unwrap();
     let s = &out.summary;
+    let per_run = out.per_run().unwrap();
     assert_eq!((s.runs, s.errors), (20, 0), "{s:#?}");
-    assert!(s.success_rate >= 0.95, "{} of 20 expelled: {:#?}", s.expelled, s.per_run);
+    assert!(s.success_rate >= 0.95, "{} of 20 expelled: {:#?}", s.expelled, per_run);
     assert!(s.min_distance_m.unwrap() >= 10.0, "{s:#?}");
     assert_eq!(s.crashes, 0);
     assert_eq!(s.below_reserve, 0, "battery under the reserve: {s:#?}");
@@ -49,8 +50,17 @@ fn a_ci_sized_campaign_expels_95_percent_safely() {
     // acceleration lead, 79% before the herd's members out of view were remembered): a
     // regression bound.
     let matched = s.median_trajectory_match.unwrap();
-    assert!(matched >= 0.93, "median trajectory match {matched}: {:#?}", s.per_run);
-    for f in ["summary.json", "time_to_expel.png", "min_distance.png", "trajectory_match.png", "map.png"] {
+    assert!(matched >= 0.93, "median trajectory match {matched}: {per_run:#?}");
+    assert!(s.complete && !out.interrupted);
+    for f in [
+        "summary.json",
+        "runs.jsonl",
+        "campaign.json",
+        "time_to_expel.png",
+        "min_distance.png",
+        "trajectory_match.png",
+        "map.png",
+    ] {
         let bytes = std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         assert!(bytes.len() > 100, "{f}");
     }
