@@ -130,6 +130,14 @@ fn a_slurm_array_of_shards_then_a_merge_job_equals_one_machine() {
 
     // A one-node cluster on loopback, everything under `root`.
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // MiB for jobs (the scripts ask for memory): the machine's, less 1 GiB.
+    let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap_or_default();
+    let total_kib: u64 = meminfo
+        .lines()
+        .find_map(|l| l.strip_prefix("MemTotal:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap_or(4 << 20);
+    let memory_mib = (total_kib / 1024).saturating_sub(1024).max(1024);
     let (ctld_port, d_port) = (free_port(), free_port());
     for d in ["state", "spool"] {
         std::fs::create_dir_all(root.join(d)).unwrap();
@@ -148,7 +156,7 @@ fn a_slurm_array_of_shards_then_a_merge_job_equals_one_machine() {
              SlurmctldLogFile={r}/slurmctld.log\nSlurmdLogFile={r}/slurmd.log\n\
              JobAcctGatherType=jobacct_gather/none\nAccountingStorageType=accounting_storage/none\n\
              JobCompType=jobcomp/none\nInactiveLimit=0\nMinJobAge=300\nKillWait=5\nWaittime=0\n\
-             NodeName=localhost NodeAddr=127.0.0.1 CPUs={cpus} State=UNKNOWN\n\
+             NodeName=localhost NodeAddr=127.0.0.1 CPUs={cpus} RealMemory={memory_mib} State=UNKNOWN\n\
              PartitionName=test Nodes=localhost Default=YES MaxTime=INFINITE State=UP\n"
         ),
     )

@@ -22,7 +22,7 @@
 #SBATCH --time=02:00:00
 #SBATCH --output=ehc-campaign-%A_%a.log
 set -euo pipefail
-: "${EHC_OUT:?set EHC_OUT to the campaign folder}" "${EHC_RUNS:?set EHC_RUNS to the campaign's run count}"
+: "${EHC_OUT:?set EHC_OUT to the campaign folder}" "${EHC_RUNS:?set EHC_RUNS to the run count of the campaign}"
 bin=${EHC_BIN:-target/release/ehc}
 args=(campaign --runs "$EHC_RUNS" --shard auto --resume --no-plots
       --jobs "${SLURM_CPUS_PER_TASK:-1}" --out "$EHC_OUT/shard-$SLURM_ARRAY_TASK_ID")

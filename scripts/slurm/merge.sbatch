@@ -8,7 +8,7 @@
 #SBATCH --time=00:30:00
 #SBATCH --output=ehc-merge-%j.log
 set -euo pipefail
-: "${EHC_OUT:?set EHC_OUT}" "${EHC_SHARDS:?set EHC_SHARDS to the array's task count}"
+: "${EHC_OUT:?set EHC_OUT}" "${EHC_SHARDS:?set EHC_SHARDS to the task count of the array}"
 bin=${EHC_BIN:-target/release/ehc}
 shards=()
 for ((k = 0; k < EHC_SHARDS; k++)); do shards+=("$EHC_OUT/shard-$k"); done
