@@ -86,9 +86,7 @@ pub fn detect_command(
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output directory {}", out.display()))?;
     let det_path = out.join("det.txt");
-    let mut det_file = std::io::BufWriter::new(
-        std::fs::File::create(&det_path).with_context(|| format!("cannot create {}", det_path.display()))?,
-    );
+    let mut det_file = crate::output::AtomicFile::create(&det_path)?;
     let name = |labels: &LabelMap, id: u16| labels.name(id).unwrap_or("?").to_owned();
     if let Some(path) = image {
         let img = media::read_image(path)?;
@@ -110,7 +108,10 @@ pub fn detect_command(
         }
         let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("image");
         let annotated = out.join(format!("{stem}_detections.png"));
-        media::write_annotated_image(&annotated, &img, &detections, &labels)?;
+        crate::output::write_with(&annotated, |temp| {
+            Ok(media::write_annotated_image(temp, &img, &detections, &labels)?)
+        })?;
+        det_file.commit()?;
         println!(
             "{} detections in {:.0} ms ({pass:?}); wrote {} and {}",
             detections.len(),
@@ -133,7 +134,8 @@ pub fn detect_command(
             break;
         }
         if writer.is_none() {
-            writer = Some(AnnotatedVideo::create(&annotated_path, img.width, img.height, frames.fps)?);
+            let temp = crate::output::temp_path(&annotated_path);
+            writer = Some(AnnotatedVideo::create(&temp, img.width, img.height, frames.fps)?);
         }
         let w = writer.as_mut().expect("created above");
         let frame = img.frame(n, n as f64 / frames.fps.max(1.0));
@@ -149,6 +151,10 @@ pub fn detect_command(
         n += 1;
     }
     let elapsed = started.elapsed().as_secs_f64();
+    det_file.commit()?;
+    if writer.take().is_some() {
+        crate::output::finish_temp(&annotated_path)?;
+    }
     println!(
         "{n} frames, {total} detections ({pass:?}) in {elapsed:.1} s ({:.1} frames/s); wrote {} and {}",
         n as f64 / elapsed.max(1e-9),

@@ -576,7 +576,7 @@ fn run(cli: Cli) -> Result<()> {
                     results
                 }
             };
-            mot::write_results(&out, &results)?;
+            ehc::output::write_with(&out, |temp| Ok(mot::write_results(temp, &results)?))?;
             println!(
                 "{} frames, {} detections -> {} track boxes, {} tracks; wrote {}",
                 info.seq_length,

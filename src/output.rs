@@ -47,11 +47,19 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// result into place. On an error the temporary file is removed and `path` is left as it was.
 pub fn write_with<T>(path: &Path, write: impl FnOnce(&Path) -> Result<T>) -> Result<T> {
     let temp = temp_path(path);
-    let result = write(&temp).and_then(|value| commit(&temp, path).map(|()| value));
+    let result = write(&temp)
+        .with_context(|| format!("cannot write {}", path.display()))
+        .and_then(|value| commit(&temp, path).map(|()| value));
     if result.is_err() {
         let _ = std::fs::remove_file(&temp);
     }
     result
+}
+
+/// Rename the temporary file of `path` (written by a streaming encoder opened on
+/// [`temp_path`], such as a video writer, now closed) into place.
+pub fn finish_temp(path: &Path) -> Result<()> {
+    commit(&temp_path(path), path)
 }
 
 /// A buffered file written under its temporary name; [`commit`](Self::commit) renames it into

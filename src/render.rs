@@ -150,7 +150,7 @@ pub fn render_sequence(cfg: &EhcConfig, options: &RenderOptions) -> Result<Rende
     }
     if let Some(dir) = &options.out_dir {
         let gt = dir.join("gt/gt.txt");
-        fs::write(&gt, &gt_text).with_context(|| format!("cannot write {}", gt.display()))?;
+        crate::output::write_atomic(&gt, gt_text.as_bytes())?;
         files.push(gt);
         let seqinfo = dir.join("seqinfo.ini");
         let name = dir.file_name().map_or_else(|| "ehc".to_string(), |n| n.to_string_lossy().into_owned());
@@ -158,7 +158,7 @@ pub fn render_sequence(cfg: &EhcConfig, options: &RenderOptions) -> Result<Rende
             "[Sequence]\nname={name}\nimDir=img1\nframeRate={}\nseqLength={}\nimWidth={}\nimHeight={}\nimExt=.png\n",
             cam.frame_rate_hz, options.frames, cam.width_px, cam.height_px
         );
-        fs::write(&seqinfo, text).with_context(|| format!("cannot write {}", seqinfo.display()))?;
+        crate::output::write_atomic(&seqinfo, text.as_bytes())?;
         files.push(seqinfo);
     }
     Ok(RenderSummary { frames: options.frames, boxes, bake_s, render_ms, render_cpu_ms, files })
@@ -166,15 +166,17 @@ pub fn render_sequence(cfg: &EhcConfig, options: &RenderOptions) -> Result<Rende
 
 /// Write `frame` as an 8-bit RGB PNG.
 pub fn write_png(path: &Path, frame: &RenderedFrame) -> Result<()> {
-    image::save_buffer_with_format(
-        path,
-        &frame.rgb,
-        frame.width,
-        frame.height,
-        image::ColorType::Rgb8,
-        image::ImageFormat::Png,
-    )
-    .with_context(|| format!("cannot write {}", path.display()))
+    crate::output::write_with(path, |temp| {
+        image::save_buffer_with_format(
+            temp,
+            &frame.rgb,
+            frame.width,
+            frame.height,
+            image::ColorType::Rgb8,
+            image::ImageFormat::Png,
+        )
+        .with_context(|| format!("cannot write {}", path.display()))
+    })
 }
 
 /// Draw each box as a 2-pixel yellow outline (cyan when less than half visible).

@@ -138,7 +138,12 @@ impl Sink {
     ) -> Result<()> {
         if let Sink::Pending = self {
             let path = out_dir.join("tracks.avi");
-            *self = match AnnotatedVideo::create(&path, image.width, image.height, fps) {
+            *self = match AnnotatedVideo::create(
+                &crate::output::temp_path(&path),
+                image.width,
+                image.height,
+                fps,
+            ) {
                 Ok(video) => Sink::Video(video),
                 Err(e) => Self::frames(out_dir, e.to_string())?,
             };
@@ -149,7 +154,9 @@ impl Sink {
             *self = Self::frames(out_dir, e.to_string())?;
         }
         if let Sink::Frames { dir, .. } = self {
-            media::write_image_with(&dir.join(format!("{frame:06}.png")), image, boxes)?;
+            crate::output::write_with(&dir.join(format!("{frame:06}.png")), |temp| {
+                Ok(media::write_image_with(temp, image, boxes)?)
+            })?;
         }
         Ok(())
     }
@@ -194,9 +201,7 @@ pub fn replay_video(
     std::fs::create_dir_all(&options.out_dir)
         .with_context(|| format!("cannot create output directory {}", options.out_dir.display()))?;
     let det_path = options.out_dir.join("det.txt");
-    let mut det_file = std::io::BufWriter::new(
-        std::fs::File::create(&det_path).with_context(|| format!("cannot create {}", det_path.display()))?,
-    );
+    let mut det_file = crate::output::AtomicFile::create(&det_path)?;
     let video_fps = if frames.fps > 0.0 { frames.fps } else { FALLBACK_FPS };
     let mut pipeline = TrackingPipeline::new(video_fps, association, flow);
     let mut sink = Sink::Pending;
@@ -255,11 +260,16 @@ pub fn replay_video(
     let wall = started.elapsed();
     let cpu_s = process_cpu_s().zip(cpu_at_start).map(|(end, start)| end - start);
     anyhow::ensure!(n > 0, "{} holds no frame OpenCV can decode", options.video.display());
-    det_file.flush().with_context(|| format!("cannot write {}", det_path.display()))?;
+    det_file.commit()?;
     let results_path = options.out_dir.join("results.txt");
-    mot::write_results(&results_path, &results)?;
+    crate::output::write_with(&results_path, |temp| Ok(mot::write_results(temp, &results)?))?;
     let annotated = match sink {
-        Sink::Video(video) => AnnotatedOutput::Video(video.path().to_owned()),
+        Sink::Video(video) => {
+            let path = options.out_dir.join("tracks.avi");
+            drop(video);
+            crate::output::finish_temp(&path)?;
+            AnnotatedOutput::Video(path)
+        }
         Sink::Frames { dir, reason } => AnnotatedOutput::Frames { dir, reason },
         Sink::Pending => unreachable!("a frame was written"),
     };

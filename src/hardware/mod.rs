@@ -280,7 +280,7 @@ pub fn run_hardware(cfg: &EhcConfig, options: &HardwareOptions) -> Result<Hardwa
         log::warn!(target: "ehc", "stopped in flight: the setpoint stream ends and the autopilot's offboard-loss failsafe takes over");
     }
     let path = options.out_dir.join("run.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&summary)?)
+    crate::output::write_atomic(&path, serde_json::to_string_pretty(&summary)?.as_bytes())
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(summary)
 }
