@@ -255,7 +255,7 @@ fn record_step(
     record_mission(o, &mut rec.herding, &truth, &mission, dt);
 
     let steps_per_second = (1.0 / dt).round() as u64;
-    if truth.steps % steps_per_second.max(1) == 0 {
+    if truth.steps.is_multiple_of(steps_per_second.max(1)) {
         rec.history.drone.push(drone.position_m.truncate());
         for e in &truth.elephants {
             let id = e.id as usize;
@@ -265,13 +265,12 @@ fn record_step(
             rec.history.elephants[id].1.push(e.position_m.truncate());
         }
     }
-    if let Some(writer) = rec.trajectory.as_mut() {
-        if truth.steps % writer.every_steps == 0 {
-            if let Err(e) = writer.write_rows(&truth) {
-                rec.write_error.get_or_insert(e.to_string());
-                rec.trajectory = None;
-            }
-        }
+    if let Some(writer) = rec.trajectory.as_mut()
+        && truth.steps.is_multiple_of(writer.every_steps)
+        && let Err(e) = writer.write_rows(&truth)
+    {
+        rec.write_error.get_or_insert(e.to_string());
+        rec.trajectory = None;
     }
 }
 

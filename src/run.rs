@@ -242,11 +242,11 @@ pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutpu
             ended_because = "mission_complete";
             break;
         }
-        if let Some(bar) = &bar {
-            if i % 300 == 0 {
-                bar.set_position(i);
-                bar.set_message(format!("{:.0} s", sim.time_s()));
-            }
+        if let Some(bar) = &bar
+            && i.is_multiple_of(300)
+        {
+            bar.set_position(i);
+            bar.set_message(format!("{:.0} s", sim.time_s()));
         }
     }
     if let Some(bar) = bar {
