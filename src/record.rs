@@ -25,6 +25,8 @@ pub struct Outcome {
     pub battery_min: f32,
     /// Ground distance flown, metres.
     pub distance_flown_m: f32,
+    /// Seconds the drone was off the ground.
+    pub airborne_s: f64,
     /// Highest altitude, metres.
     pub max_altitude_m: f32,
     /// Mean distance from the drone to the elephants at the end, metres.
@@ -245,6 +247,9 @@ fn record_step(
     o.battery_min =
         if truth.steps <= 1 { drone.battery.remaining } else { o.battery_min.min(drone.battery.remaining) };
     o.distance_flown_m = drone.distance_flown_m;
+    if !drone.landed {
+        o.airborne_s += dt;
+    }
     o.max_altitude_m = o.max_altitude_m.max(drone.position_m.z);
     let up = drone.attitude * Vec3::Z;
     let near_ground = drone.position_m.z < 0.6;

@@ -58,6 +58,8 @@ pub fn write_synthetic_shards(
                 time_to_expel_s: expelled.then(|| rng.random_range(60.0..900.0)),
                 min_distance_m: Some(rng.random_range(12.0..40.0)),
                 battery_min: rng.random_range(0.3..0.9),
+                charge_used: rng.random_range(0.1..0.7),
+                airborne_s: rng.random_range(200.0..900.0),
                 crashed: false,
                 failsafes: if rng.random_bool(0.05) { vec!["geofence".into()] } else { Vec::new() },
                 trajectory_match: Some(rng.random_range(0.8..1.0)),

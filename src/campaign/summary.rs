@@ -33,6 +33,10 @@ pub struct RunSummary {
     pub min_distance_m: Option<f32>,
     /// Lowest battery charge.
     pub battery_min: f32,
+    /// Battery charge used, 0..1 of a full pack (what `ehc cost` counts as pack wear).
+    pub charge_used: f32,
+    /// Seconds the drone was off the ground (what `ehc cost` counts as motor wear).
+    pub airborne_s: f64,
     /// Crashed.
     pub crashed: bool,
     /// Failsafes triggered.
@@ -123,6 +127,8 @@ pub fn summarise_run(draw: RunDraw, report: Result<&RunReport, String>) -> RunSu
             time_to_expel_s: r.outcome.time_to_expel_s,
             min_distance_m: r.outcome.min_drone_elephant_distance_m,
             battery_min: r.outcome.battery_min,
+            charge_used: r.outcome.battery_used,
+            airborne_s: r.outcome.airborne_s,
             crashed: r.outcome.crashed,
             failsafes: r.outcome.failsafes.clone(),
             trajectory_match: r.outcome.trajectory_match,
@@ -137,6 +143,8 @@ pub fn summarise_run(draw: RunDraw, report: Result<&RunReport, String>) -> RunSu
             time_to_expel_s: None,
             min_distance_m: None,
             battery_min: 1.0,
+            charge_used: 0.0,
+            airborne_s: 0.0,
             crashed: false,
             failsafes: Vec::new(),
             trajectory_match: None,

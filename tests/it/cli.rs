@@ -221,3 +221,37 @@ fn cost_reproduces_the_papers_annual_table_and_rejects_a_bad_overlay() {
     std::fs::write(&bad, "[cost]\ndrones = 3\nnights = 2\n").unwrap();
     assert_clean_failure(&ehc(&["cost", "--config", bad.to_str().unwrap()]), &["cost.toml", "nights"]);
 }
+
+#[test]
+fn cost_of_a_campaign_counts_its_flight_time_and_charge() {
+    let dir = common::temp_dir("cli-cost-campaign");
+    let out = dir.join("campaign");
+    let o = ehc(&[
+        "campaign",
+        "--runs",
+        "2",
+        "--seed",
+        "40",
+        "--jobs",
+        "2",
+        "--no-plots",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let runs = summary["per_run"].as_array().unwrap();
+    let hours: f64 = runs.iter().map(|r| r["airborne_s"].as_f64().unwrap()).sum::<f64>() / 3600.0;
+    let cycles: f64 = runs.iter().map(|r| r["charge_used"].as_f64().unwrap()).sum();
+    assert!(hours > 0.0 && cycles > 0.0, "a sortie flies and uses charge: {hours} h, {cycles}");
+    let o = ehc(&["cost", "--campaign", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains(&format!("{:.2} flight hours, {:.2} pack cycles", hours, cycles)), "{text}");
+    // Two nights' share of the annual cost, plus the wear those hours and cycles cost.
+    let expected = 2.0 * 4679.5 / 365.0 + cycles * 83.0 / 300.0 + hours * 240.0 / 100.0;
+    assert!(text.contains(&format!("USD {:.2} per night", expected / 2.0)), "{text}");
+    let missing = ehc(&["cost", "--campaign", dir.join("nope").to_str().unwrap()]);
+    assert_clean_failure(&missing, &["summary.json"]);
+}

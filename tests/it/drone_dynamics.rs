@@ -1,7 +1,7 @@
 //! The simulated hexacopter: velocity-step settling, hover endurance, a 1 km waypoint leg.
 
-use bevy::prelude::*;
 use crate::common::{TestCommand, config_from, send_test_command};
+use bevy::prelude::*;
 use ehc::app::sim_world_app;
 use ehc::config::EhcConfig;
 use ehc::run::Simulation;

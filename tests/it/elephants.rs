@@ -1,7 +1,7 @@
 //! Elephant families: cohesion, flight from a buzzing drone, King 2007 reaction statistics.
 
-use bevy::prelude::*;
 use crate::common::config_from;
+use bevy::prelude::*;
 use ehc::run::Simulation;
 
 fn centroid(sim: &Simulation) -> Vec2 {

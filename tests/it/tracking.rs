@@ -7,8 +7,8 @@ use crate::common;
 use crate::common::ehc;
 use std::fmt::Write as _;
 
-use bevy::prelude::*;
 use crate::common::scene::{H, Scene, W, iou};
+use bevy::prelude::*;
 use ehc_association::{AssociationPlugin, AssociationState, AssociationSystems};
 use ehc_core::prelude::*;
 use ehc_tracker::sequence::write_rgb;
