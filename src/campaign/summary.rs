@@ -1,7 +1,7 @@
 //! `summary.json` and the campaign's plots, computed from `runs.jsonl` in one streaming pass.
 //!
 //! The pass keeps, per run, its seed and place in the file plus the few numbers the quantiles and
-//! histograms need (about 60 bytes); the records themselves are read again one at a time, in
+//! histograms need (under 100 bytes); the records themselves are read again one at a time, in
 //! seed order, while `per_run` is written. The result depends only on the set of records, not on
 //! the order runs finished in or on which machine ran them: a merged campaign's summary is the
 //! single-machine one, byte for byte.
