@@ -27,6 +27,7 @@ pub(crate) fn register_messages(app: &mut App) {
         .add_message::<CameraFrame>()
         .add_message::<CameraTruth>()
         .add_message::<Detections>()
+        .add_message::<DetectorFocus>()
         .add_message::<FlowMeasurements>()
         .add_message::<Tracks>()
         .add_message::<VehicleState>()

@@ -8,7 +8,7 @@
 //! same code as hardware.
 use std::time::{Duration, Instant};
 
-use ehc_core::messages::{Detection, PixelBox, TruthObject};
+use ehc_core::messages::{Detection, PixelBox, TruthCamera, TruthObject};
 
 use crate::config::{DetectionMode, DetectorConfig};
 use crate::error::DetectorError;
@@ -35,6 +35,8 @@ pub struct FrameInput<'a> {
     pub rgb: &'a [u8],
     /// What the frame really shows, where known (only the simulated inference reads it).
     pub truth: &'a [TruthObject],
+    /// Where the camera really was, where known (the simulated inference reads the view from it).
+    pub camera: Option<TruthCamera>,
 }
 
 /// Runs the network (or its model) on one tile.

@@ -92,6 +92,7 @@ impl RgbImage {
             height: self.height,
             rgb: &self.rgb,
             truth: &[],
+            camera: None,
         }
     }
 }

@@ -170,6 +170,7 @@ struct OwnedFrame {
     height: u32,
     rgb: Arc<[u8]>,
     truth: Vec<ehc_core::messages::TruthObject>,
+    camera: Option<ehc_core::messages::TruthCamera>,
 }
 
 impl OwnedFrame {
@@ -181,6 +182,7 @@ impl OwnedFrame {
             height: self.height,
             rgb: &self.rgb,
             truth: &self.truth,
+            camera: self.camera,
         }
     }
 }
@@ -220,6 +222,7 @@ fn detect(
                 height: f.height,
                 rgb: f.rgb.clone(),
                 truth: Vec::new(),
+                camera: None,
             })
             .collect(),
         DetectorInput::Truth => truths
@@ -232,6 +235,7 @@ fn detect(
                 height: t.height,
                 rgb: Arc::from([]),
                 truth: t.objects.clone(),
+                camera: t.camera,
             })
             .collect(),
     };

@@ -95,7 +95,15 @@ fn vtest_frame_100_yields_the_pedestrians_and_tiling_finds_at_least_as_many() {
 fn a_wrong_frame_buffer_is_an_error_not_a_panic() {
     let mut d = detector(DetectionMode::Tiled);
     let rgb = vec![0u8; 100];
-    let frame = FrameInput { frame_id: 3, stamp_s: 0.0, width: 1280, height: 720, rgb: &rgb, truth: &[] };
+    let frame = FrameInput {
+        frame_id: 3,
+        stamp_s: 0.0,
+        width: 1280,
+        height: 720,
+        rgb: &rgb,
+        truth: &[],
+        camera: None,
+    };
     let err = d.detect(&frame, [].iter()).unwrap_err().to_string();
     assert!(err.contains("frame 3") && err.contains("1280×720"), "{err}");
     assert_eq!(d.stats().errors, 1);

@@ -287,3 +287,31 @@ impl FlowMeasurements {
         self.measurements.iter().find(|m| m.track_id == track_id)
     }
 }
+
+/// One place in the frame where the detector should look closely: a zoom tile is centred on it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FocusHint {
+    /// Where the object is expected, frame pixels.
+    pub center_px: Vec2,
+    /// The object's expected size in the frame, `√(w·h)` pixels (sizes the zoom tile so the object
+    /// spans enough network pixels); 0 or less when unknown.
+    pub expected_size_px: f32,
+    /// 1-σ uncertainty of `center_px`, pixels (the tile grows to cover about 2σ of it).
+    pub uncertainty_px: f32,
+    /// Who gave the hint (e.g. the collar's tag id), for logs; not interpreted by the detector.
+    pub source_id: u64,
+}
+
+/// Places the detector should look at closely in the frames from `stamp_s` on (e.g. a collar's
+/// GPS fix projected into the image). Written in `Perceive` or earlier by whoever knows; the
+/// detector keeps the newest message and drops hints older than its own limit. An empty list
+/// withdraws every hint.
+#[derive(Message, Debug, Clone, PartialEq)]
+pub struct DetectorFocus {
+    /// The frame the hints were computed for (the newest camera frame the writer saw).
+    pub frame_id: u64,
+    /// That frame's stamp.
+    pub stamp_s: StampS,
+    /// The hints.
+    pub hints: Vec<FocusHint>,
+}
