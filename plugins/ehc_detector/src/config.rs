@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::runtime::ExecutionProvider;
 use crate::scheduler::SchedulerConfig;
 use crate::simulated::SimulatedDetectorConfig;
+use crate::zoom::ZoomConfig;
 
 /// Whether the network sees the tiles or the whole frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -89,6 +90,8 @@ pub struct DetectorConfig {
     pub tiles: TileLayoutConfig,
     /// `[detector.scheduler]`.
     pub scheduler: SchedulerConfig,
+    /// `[detector.zoom]`.
+    pub zoom: ZoomConfig,
     /// `[detector.simulated]`.
     pub simulated: SimulatedDetectorConfig,
 }
@@ -113,6 +116,7 @@ impl Default for DetectorConfig {
             run_on_task_pool: true,
             tiles: TileLayoutConfig::default(),
             scheduler: SchedulerConfig::default(),
+            zoom: ZoomConfig::default(),
             simulated: SimulatedDetectorConfig::default(),
         }
     }
@@ -148,6 +152,7 @@ impl Validate for DetectorConfig {
         v.range("scheduler.attention_weight", self.scheduler.attention_weight.into(), 0.0, 1000.0);
         let tiles = self.tiles.cols * self.tiles.rows;
         v.range("scheduler.tiles_per_run", self.scheduler.tiles_per_run.into(), 1.0, tiles.max(1).into());
+        v.section("zoom", &self.zoom);
         v.section("simulated", &self.simulated);
     }
 }

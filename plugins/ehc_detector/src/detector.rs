@@ -5,10 +5,11 @@
 //! merged across tiles. What runs on a tile is a [`TileInference`]: [`OnnxTileInference`] (the
 //! real network) or [`SimulatedSsd`](crate::simulated::SimulatedSsd); everything else — tile
 //! layout, scheduler, class filter, thresholds, merging — is shared, so simulation exercises the
-//! same code as hardware.
+//! same code as hardware. Tiles come at two scales: the search grid, and zoom tiles on confirmed
+//! tracks and focus hints ([`crate::zoom`]); the scheduler ranks both.
 use std::time::{Duration, Instant};
 
-use ehc_core::messages::{Detection, PixelBox, TruthCamera, TruthObject};
+use ehc_core::messages::{Detection, DetectorFocus, PixelBox, TruthCamera, TruthObject};
 
 use crate::config::{DetectionMode, DetectorConfig};
 use crate::error::DetectorError;
@@ -17,8 +18,9 @@ use crate::merge::{MergeParams, TileDetection, merge_detections};
 use crate::model::{INPUT_SIDE, RawDetection, SessionOptions, SsdModel};
 use crate::resize::TileResizer;
 use crate::runtime::{OnnxRuntime, resolve_library_path};
-use crate::scheduler::{TileScheduler, attention_from_boxes};
+use crate::scheduler::{ScheduledTile, TileScheduler, attention_from_boxes};
 use crate::tiles::{CutEdges, TileGrid, TileRect};
+use crate::zoom::{TrackedBox, ZoomAges, ZoomConfig, ZoomKey, ZoomTile};
 
 /// One frame as the detector sees it.
 #[derive(Debug, Clone, Copy)]
@@ -147,8 +149,37 @@ pub struct DetectionRun {
     pub tiles: Vec<usize>,
     /// Merged, filtered detections in frame pixels, best first.
     pub detections: Vec<Detection>,
-    /// The processed regions (the tiles' rectangles; the whole frame for a full-frame pass).
+    /// The zoom tiles processed.
+    pub zoom_tiles: Vec<TileRect>,
+    /// The processed regions (the tiles' rectangles; the whole frame for a full-frame pass); for a
+    /// zoom tile only its central part (see [`zoom_covered`]).
     pub covered: Vec<PixelBox>,
+}
+
+/// The part of zoom tile `rect` where an object can be said to have been looked for: the tile
+/// less a quarter of its side on every edge inside the frame (an object centred nearer such an
+/// edge is cut by it, and its cut box is dropped).
+pub fn zoom_covered(rect: &TileRect, width: u32, height: u32) -> PixelBox {
+    let (qx, qy) = (0.25 * rect.width as f32, 0.25 * rect.height as f32);
+    let b = rect.as_box();
+    PixelBox {
+        x_min: if rect.x > 0 { b.x_min + qx } else { b.x_min },
+        y_min: if rect.y > 0 { b.y_min + qy } else { b.y_min },
+        x_max: if rect.x_end() < width { b.x_max - qx } else { b.x_max },
+        y_max: if rect.y_end() < height { b.y_max - qy } else { b.y_max },
+    }
+}
+
+/// A grid of tiles about `side` pixels square with 25% overlap covering a `width × height` frame.
+pub fn grid_of_side(width: u32, height: u32, side: u32) -> Result<TileGrid, DetectorError> {
+    const OVERLAP: f32 = 0.25;
+    let count = |extent: u32| -> u32 {
+        let side = side.clamp(1, extent) as f32;
+        // cols·side − (cols − 1)·overlap·side ≥ extent
+        (((extent as f32 - OVERLAP * side) / (side * (1.0 - OVERLAP))).ceil() as u32).max(1)
+    };
+    TileGrid::new(width, height, count(width), count(height), OVERLAP)
+        .map_err(|e| DetectorError::Frame(e.to_string()))
 }
 
 /// Counters over a detector's life.
@@ -162,6 +193,8 @@ pub struct DetectorStats {
     pub detections: u64,
     /// Runs that failed (inference error, bad frame).
     pub errors: u64,
+    /// Zoom tiles processed.
+    pub zoom_visits: u64,
     /// Time in the scheduler and merging (everything but the tile inference).
     pub overhead: Duration,
 }
@@ -180,6 +213,9 @@ pub struct FrameDetector<I: TileInference> {
     merge: MergeParams,
     cut_tolerance_px: f32,
     attention: Vec<f32>,
+    zoom: ZoomConfig,
+    zoom_ages: ZoomAges,
+    zoom_candidates: Vec<ZoomTile>,
     tile_out: Vec<Detection>,
     candidates: Vec<TileDetection>,
     stats: DetectorStats,
@@ -212,6 +248,9 @@ impl<I: TileInference> FrameDetector<I> {
             merge: MergeParams { nms_iou: config.nms_iou, cut_merge_iou: config.cut_merge_iou },
             cut_tolerance_px: config.cut_edge_tolerance_px,
             attention: Vec::new(),
+            zoom: config.zoom.clone(),
+            zoom_ages: ZoomAges::default(),
+            zoom_candidates: Vec::new(),
             tile_out: Vec::new(),
             candidates: Vec::new(),
             stats: DetectorStats::default(),
@@ -261,81 +300,165 @@ impl<I: TileInference> FrameDetector<I> {
     }
 
     /// One detection run on `frame`: in tiled mode the scheduler picks the tile(s) from the
-    /// `tracked` boxes' attention; in full-frame mode the whole frame is one tile.
+    /// `tracked` boxes' attention; in full-frame mode the whole frame is one tile. No zoom tiles
+    /// (the boxes carry no confirmation): see [`Self::detect_focused`].
     pub fn detect<'b>(
         &mut self,
         frame: &FrameInput<'_>,
         tracked: impl IntoIterator<Item = &'b PixelBox>,
     ) -> Result<DetectionRun, DetectorError> {
+        let tracked: Vec<TrackedBox> = tracked
+            .into_iter()
+            .enumerate()
+            .map(|(i, b)| TrackedBox { id: i as u64, bbox: *b, confirmed: false })
+            .collect();
+        self.detect_focused(frame, &tracked, None)
+    }
+
+    /// One detection run on `frame` with zoom tiles ([`crate::zoom`]) on the confirmed `tracked`
+    /// boxes and on `focus`'s hints, ranked by the scheduler beside the search tiles; a track
+    /// with a zoom tile draws no search attention (the zoom tile looks at it).
+    pub fn detect_focused(
+        &mut self,
+        frame: &FrameInput<'_>,
+        tracked: &[TrackedBox],
+        focus: Option<&DetectorFocus>,
+    ) -> Result<DetectionRun, DetectorError> {
         let started = Instant::now();
-        let tiles = match self.mode {
-            DetectionMode::FullFrame => Vec::new(),
-            DetectionMode::Tiled => {
-                self.ensure_grid(frame.width, frame.height)?;
-                let grid = self.grid.as_ref().expect("grid made above");
-                attention_from_boxes(grid, tracked, &mut self.attention);
-                self.scheduler.as_mut().expect("made with the grid").next(&self.attention).to_vec()
+        if self.mode == DetectionMode::FullFrame {
+            return self.run_tiles(frame, &[], Vec::new(), Vec::new(), Duration::ZERO);
+        }
+        self.ensure_grid(frame.width, frame.height)?;
+        let (hints, hints_stamp) = focus.map_or((&[][..], f64::NEG_INFINITY), |f| (&f.hints[..], f.stamp_s));
+        let targets = self.zoom.targets(tracked, hints, hints_stamp, frame.stamp_s);
+        self.zoom_candidates = self.zoom.tiles(&targets, frame.width, frame.height);
+        let ages = self.zoom_ages.advance(&self.zoom_candidates);
+        let priority: Vec<f32> = ages.iter().map(|&a| self.zoom.attention_weight + a as f32).collect();
+        let zoomed: std::collections::HashSet<u64> = self
+            .zoom_candidates
+            .iter()
+            .flat_map(|t| t.keys.iter())
+            .filter_map(|k| match k {
+                ZoomKey::Track(id) => Some(*id),
+                ZoomKey::Hint(_) => None,
+            })
+            .collect();
+        let grid = self.grid.as_ref().expect("grid made above");
+        let layout = grid.tiles().to_vec();
+        attention_from_boxes(
+            grid,
+            tracked.iter().filter(|t| !zoomed.contains(&t.id)).map(|t| &t.bbox),
+            &mut self.attention,
+        );
+        let chosen =
+            self.scheduler.as_mut().expect("made with the grid").next_with_zoom(&self.attention, &priority);
+        let mut tiles = Vec::new();
+        let mut zooms = Vec::new();
+        for c in chosen {
+            match c {
+                ScheduledTile::Search(i) => tiles.push(i),
+                ScheduledTile::Zoom(j) => {
+                    let z = &self.zoom_candidates[j];
+                    self.zoom_ages.processed(z);
+                    zooms.push(z.rect);
+                }
             }
-        };
+        }
         let scheduling = started.elapsed();
-        self.run_tiles(frame, tiles, scheduling)
+        self.run_tiles(frame, &layout, tiles, zooms, scheduling)
     }
 
     /// A run over every tile of the grid (tiled mode's view of the whole frame, for tools and
     /// tests); the scheduler is not consulted or changed.
     pub fn detect_all_tiles(&mut self, frame: &FrameInput<'_>) -> Result<DetectionRun, DetectorError> {
         self.ensure_grid(frame.width, frame.height)?;
-        let tiles = (0..self.grid.as_ref().map_or(0, TileGrid::len)).collect();
-        self.run_tiles(frame, tiles, Duration::ZERO)
+        let layout = self.grid.as_ref().map(|g| g.tiles().to_vec()).unwrap_or_default();
+        let tiles = (0..layout.len()).collect();
+        self.run_tiles(frame, &layout, tiles, Vec::new(), Duration::ZERO)
+    }
+
+    /// A run over a grid of tiles of about `tile_side_px` square (25% overlap), covering the
+    /// frame: evaluation at a chosen scale (a 300 px side is the network's native resolution).
+    /// The scheduler is not consulted or changed.
+    pub fn detect_grid(
+        &mut self,
+        frame: &FrameInput<'_>,
+        tile_side_px: u32,
+    ) -> Result<DetectionRun, DetectorError> {
+        let grid = grid_of_side(frame.width, frame.height, tile_side_px)?;
+        let layout = grid.tiles().to_vec();
+        let tiles = (0..layout.len()).collect();
+        self.run_tiles(frame, &layout, tiles, Vec::new(), Duration::ZERO)
+    }
+
+    /// The zoom tiles offered to the scheduler in the last run.
+    pub fn zoom_candidates(&self) -> &[ZoomTile] {
+        &self.zoom_candidates
     }
 
     fn run_tiles(
         &mut self,
         frame: &FrameInput<'_>,
+        layout: &[TileRect],
         tiles: Vec<usize>,
+        zooms: Vec<TileRect>,
         scheduling: Duration,
     ) -> Result<DetectionRun, DetectorError> {
         self.stats.runs += 1;
         self.candidates.clear();
         let mut overhead = scheduling;
-        let rects: Vec<(Option<usize>, TileRect)> = if tiles.is_empty() {
-            vec![(None, TileRect::full(frame.width, frame.height))]
+        // (search tile index, zoom tile?, rectangle)
+        let rects: Vec<(Option<usize>, bool, TileRect)> = if tiles.is_empty() && zooms.is_empty() {
+            vec![(None, false, TileRect::full(frame.width, frame.height))]
         } else {
-            let grid = self.grid.as_ref().expect("tiles come from the grid");
-            tiles.iter().map(|&i| (Some(i), grid.tiles()[i])).collect()
+            tiles
+                .iter()
+                .map(|&i| (Some(i), false, layout[i]))
+                .chain(zooms.iter().map(|&z| (None, true, z)))
+                .collect()
         };
-        for (index, rect) in rects {
+        for &(index, zoom, rect) in &rects {
             if let Err(e) = self.inference.infer_tile(frame, rect, &mut self.tile_out) {
                 self.stats.errors += 1;
                 return Err(e);
             }
             let t0 = Instant::now();
-            if let Some(i) = index {
-                self.stats.tile_visits[i] += 1;
+            if let Some(i) = index
+                && let Some(v) = self.stats.tile_visits.get_mut(i)
+            {
+                *v += 1;
+            }
+            if zoom {
+                self.stats.zoom_visits += 1;
             }
             for d in &self.tile_out {
                 if d.score < self.confidence_threshold || !self.class_ids.contains(&d.class_id) {
                     continue;
                 }
-                let cut = match index {
-                    Some(_) => rect.cut_edges(&d.bbox, frame.width, frame.height, self.cut_tolerance_px),
-                    None => CutEdges::default(),
-                };
+                let cut = rect.cut_edges(&d.bbox, frame.width, frame.height, self.cut_tolerance_px);
+                if zoom && cut.any() {
+                    // What a zoom tile cuts, the search tiles see.
+                    continue;
+                }
+                let cut = if index.is_some() { cut } else { CutEdges::default() };
                 self.candidates.push(TileDetection { detection: *d, tile: index, cut });
             }
             overhead += t0.elapsed();
         }
         let t0 = Instant::now();
-        let rects = self.grid.as_ref().map(TileGrid::tiles).unwrap_or(&[]);
-        merge_detections(&mut self.candidates, rects, self.merge);
+        merge_detections(&mut self.candidates, layout, self.merge);
         let detections: Vec<Detection> = self.candidates.iter().map(|c| c.detection).collect();
         overhead += t0.elapsed();
         self.stats.overhead += overhead;
         self.stats.detections += detections.len() as u64;
-        let covered = match self.grid.as_ref() {
-            Some(grid) if !tiles.is_empty() => tiles.iter().map(|&i| grid.tiles()[i].as_box()).collect(),
-            _ => vec![TileRect::full(frame.width, frame.height).as_box()],
-        };
-        Ok(DetectionRun { frame_id: frame.frame_id, tiles, detections, covered })
+        let covered = rects
+            .iter()
+            .map(
+                |&(_, zoom, rect)| {
+                    if zoom { zoom_covered(&rect, frame.width, frame.height) } else { rect.as_box() }
+                },
+            )
+            .collect();
+        Ok(DetectionRun { frame_id: frame.frame_id, tiles, zoom_tiles: zooms, detections, covered })
     }
 }

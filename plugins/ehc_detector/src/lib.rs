@@ -14,7 +14,8 @@
 //! # Reads
 //! - `CameraFrame` (the network, [`DetectorInput::Pixels`]) or `CameraTruth` (the simulated
 //!   network, [`DetectorInput::Truth`]), from a backend in `Sense`.
-//! - `Tracks` (the newest one): the tiles' attention.
+//! - `Tracks` (the newest one): the tiles' attention, and the confirmed tracks' zoom tiles.
+//! - `DetectorFocus` (the newest one): places to zoom on (e.g. a collar fix in the image).
 //!
 //! # Writes
 //! - `Detections`, one per detection run, stamped with the frame it was computed on (on the task
@@ -37,7 +38,8 @@
 //! `mode = "tiled" | "full_frame"`, `detect_every_n_frames = 3`, `confidence_threshold = 0.5`,
 //! `classes = ["elephant", "person", "car", "truck"]`, `nms_iou = 0.5`,
 //! `[detector.tiles]` 3 × 2 with `overlap = 0.25`, `[detector.scheduler]` `attention_weight = 4`,
-//! `tiles_per_run = 1`, `[detector.simulated]` (see [`simulated`]).
+//! `tiles_per_run = 1`, `[detector.zoom]` (zoom tiles on confirmed tracks and focus hints, see
+//! [`zoom`]), `[detector.simulated]` (see [`simulated`]).
 //!
 //! # Example
 //! ```
@@ -73,6 +75,7 @@ pub mod runtime;
 pub mod scheduler;
 pub mod simulated;
 pub mod tiles;
+pub mod zoom;
 
 pub use config::{DetectionMode, DetectorBackend, DetectorConfig, TileLayoutConfig};
 pub use detector::{
@@ -86,3 +89,4 @@ pub use runtime::{ExecutionProvider, OnnxRuntime, resolve_library_path};
 pub use scheduler::{SchedulerConfig, TileScheduler};
 pub use simulated::{SimulatedDetectorConfig, SimulatedSsd};
 pub use tiles::{TileGrid, TileRect};
+pub use zoom::{TrackedBox, ZoomConfig};

@@ -170,7 +170,8 @@ impl SsdModel {
         for i in 0..n {
             let score = scores[i];
             let class = classes[i];
-            if !(score > 0.0) || !class.is_finite() || class < 0.0 || class > u16::MAX as f32 {
+            if score.is_nan() || score <= 0.0 || !class.is_finite() || class < 0.0 || class > u16::MAX as f32
+            {
                 continue;
             }
             let b = &boxes[i * 4..i * 4 + 4];

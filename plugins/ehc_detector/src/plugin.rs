@@ -3,7 +3,7 @@ use std::sync::{Arc, Mutex};
 
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, futures_lite::future};
-use ehc_core::messages::{CameraFrame, CameraTruth, Detections, MissionEvent, PixelBox, Tracks};
+use ehc_core::messages::{CameraFrame, CameraTruth, Detections, DetectorFocus, MissionEvent, Tracks};
 use ehc_core::{EhcPhase, SeededRng};
 use rand::Rng;
 
@@ -12,10 +12,14 @@ use crate::detector::{DetectionRun, FrameDetector, FrameInput, OnnxTileInference
 use crate::error::DetectorError;
 use crate::labels::LabelMap;
 use crate::simulated::SimulatedSsd;
+use crate::zoom::TrackedBox;
 
 /// The detector's system set, in [`EhcPhase::Perceive`].
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct DetectorSystems;
+
+/// A finished run on the task pool: the detector back, its result and the frame's stamp.
+type RunResult = (FrameDetector<DynTileInference>, Result<DetectionRun, DetectorError>, f64);
 
 /// Boxed tile inference, so one plugin type serves the network and its simulation.
 pub type DynTileInference = Box<dyn TileInference>;
@@ -45,11 +49,12 @@ pub enum DetectorInput {
 #[derive(Resource)]
 pub struct DetectorState {
     detector: Option<FrameDetector<DynTileInference>>,
-    in_flight: Option<Task<(FrameDetector<DynTileInference>, Result<DetectionRun, DetectorError>, f64)>>,
+    in_flight: Option<Task<RunResult>>,
     input: DetectorInput,
     every_n: u64,
     on_task_pool: bool,
-    tracked: Vec<PixelBox>,
+    tracked: Vec<TrackedBox>,
+    focus: Option<DetectorFocus>,
     /// Frames seen (of the input kind).
     pub frames_seen: u64,
     /// Frames on which a run was due but the previous one was still running (task pool only).
@@ -58,6 +63,8 @@ pub struct DetectorState {
     pub errors: u64,
     /// The last error, as text.
     pub last_error: Option<String>,
+    /// The last published run: its tiles (search and zoom) and detections, for tools and tests.
+    pub last_run: Option<DetectionRun>,
 }
 
 impl DetectorState {
@@ -144,21 +151,37 @@ impl Plugin for DetectorPlugin {
                 every_n: self.config.detect_every_n_frames.max(1) as u64,
                 on_task_pool: self.on_task_pool,
                 tracked: Vec::new(),
+                focus: None,
                 frames_seen: 0,
                 frames_skipped_busy: 0,
                 errors: 0,
                 last_error: None,
+                last_run: None,
             })
             .configure_sets(FixedUpdate, DetectorSystems.in_set(EhcPhase::Perceive))
-            .add_systems(FixedUpdate, (remember_tracks, detect).chain().in_set(DetectorSystems));
+            .add_systems(
+                FixedUpdate,
+                (remember_tracks, remember_focus, detect).chain().in_set(DetectorSystems),
+            );
     }
 }
 
-/// Keeps the newest `Tracks` boxes: the scheduler's attention.
+/// Keeps the newest `Tracks` boxes: the scheduler's attention and the zoom tiles' targets.
 fn remember_tracks(mut tracks: MessageReader<Tracks>, mut state: ResMut<DetectorState>) {
     if let Some(latest) = tracks.read().last() {
         state.tracked.clear();
-        state.tracked.extend(latest.tracks.iter().map(|t| t.bbox));
+        state.tracked.extend(latest.tracks.iter().map(|t| TrackedBox {
+            id: t.id,
+            bbox: t.bbox,
+            confirmed: t.confirmed,
+        }));
+    }
+}
+
+/// Keeps the newest `DetectorFocus`: hints for zoom tiles.
+fn remember_focus(mut focus: MessageReader<DetectorFocus>, mut state: ResMut<DetectorState>) {
+    if let Some(latest) = focus.read().last() {
+        state.focus = Some(latest.clone());
     }
 }
 
@@ -207,7 +230,7 @@ fn detect(
     let every_n = state.every_n;
     let mut seen = state.frames_seen;
     let mut is_due = || {
-        let due = seen % every_n == 0;
+        let due = seen.is_multiple_of(every_n);
         seen += 1;
         due
     };
@@ -246,16 +269,17 @@ fn detect(
             continue;
         };
         let tracked = state.tracked.clone();
+        let focus = state.focus.clone();
         match AsyncComputeTaskPool::try_get().filter(|_| state.on_task_pool) {
             Some(pool) => {
                 let stamp_s = frame.stamp_s;
                 state.in_flight = Some(pool.spawn(async move {
-                    let result = detector.detect(&frame.input(), tracked.iter());
+                    let result = detector.detect_focused(&frame.input(), &tracked, focus.as_ref());
                     (detector, result, stamp_s)
                 }));
             }
             None => {
-                let result = detector.detect(&frame.input(), tracked.iter());
+                let result = detector.detect_focused(&frame.input(), &tracked, focus.as_ref());
                 state.detector = Some(detector);
                 publish(state, result, frame.stamp_s, &mut detections, &mut events);
             }
@@ -275,9 +299,10 @@ fn publish(
             detections.write(Detections {
                 frame_id: run.frame_id,
                 stamp_s,
-                detections: run.detections,
-                covered: run.covered,
+                detections: run.detections.clone(),
+                covered: run.covered.clone(),
             });
+            state.last_run = Some(run);
         }
         Err(e) => {
             state.errors += 1;

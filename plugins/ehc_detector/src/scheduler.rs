@@ -34,6 +34,14 @@
 //! [`TileScheduler::max_gap_runs`] returns the bound and the tests check it under adversarial
 //! attention. With `k` tiles per run, a run that skips `i` uses `k` of the at most `K − 1` such
 //! last wins after run `r₀ + ⌊α⌋`, so the gap is at most `⌊α⌋ + ⌊(K − 1) / k⌋ + 1` runs.
+//!
+//! # Zoom tiles
+//! [`TileScheduler::next_with_zoom`] ranks [`crate::zoom`] tiles beside the search tiles, with
+//! priority `β + g_z` (`β` = `[detector.zoom] attention_weight`, `g_z` runs since any target of
+//! the zoom tile was last zoomed on; ties go to the zoom tile). The argument above carries over
+//! with `max(α, β)` for `α`: a zoom tile beats search tile `i` at run `r` only if its oldest target
+//! was last zoomed (or appeared) by `r₀ + max(α, β) + 1`, and zooming resets it, so with `Z`
+//! zoom targets present a search tile waits at most `⌊max(α, β)⌋ + K + Z` runs (one tile per run).
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -127,6 +135,51 @@ impl TileScheduler {
             self.age_runs[i] = 0;
         }
         &self.chosen
+    }
+}
+
+/// A tile chosen for a run by [`TileScheduler::next_with_zoom`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScheduledTile {
+    /// Search tile `i` of the grid.
+    Search(usize),
+    /// Zoom tile `j` of the candidates given.
+    Zoom(usize),
+}
+
+impl TileScheduler {
+    /// One detection run over the search tiles and `zoom_priority.len()` zoom tiles (priority
+    /// `β + g_z` each, computed by the caller): ages every search tile, picks the
+    /// `tiles_per_run` of highest priority among all, resets the chosen search tiles' ages and
+    /// returns the choice, best first (see the module docs).
+    pub fn next_with_zoom(&mut self, attention: &[f32], zoom_priority: &[f32]) -> Vec<ScheduledTile> {
+        for age in &mut self.age_runs {
+            *age = age.saturating_add(1);
+        }
+        let k = self.age_runs.len();
+        let search = |i: usize| -> f32 {
+            let a = attention.get(i).copied().unwrap_or(0.0);
+            let a = if a.is_nan() { 0.0 } else { a.clamp(0.0, 1.0) };
+            self.attention_weight * a + self.age_runs[i] as f32
+        };
+        // (priority, tie rank: zoom tiles first, then the search tiles' seeded order)
+        let mut all: Vec<(f32, u32, ScheduledTile)> = (0..k)
+            .map(|i| (search(i), self.rank[i] + zoom_priority.len() as u32, ScheduledTile::Search(i)))
+            .chain(
+                zoom_priority
+                    .iter()
+                    .enumerate()
+                    .map(|(j, &p)| (if p.is_nan() { 0.0 } else { p }, j as u32, ScheduledTile::Zoom(j))),
+            )
+            .collect();
+        all.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let chosen: Vec<ScheduledTile> = all.into_iter().take(self.tiles_per_run).map(|c| c.2).collect();
+        for c in &chosen {
+            if let ScheduledTile::Search(i) = c {
+                self.age_runs[*i] = 0;
+            }
+        }
+        chosen
     }
 }
 
@@ -252,6 +305,47 @@ mod tests {
         assert_eq!(run(42), run(42));
         let distinct: std::collections::HashSet<Vec<usize>> = (0..8).map(run).collect();
         assert!(distinct.len() > 1, "tie-breaks ignore the seed");
+    }
+
+    #[test]
+    fn zoom_tiles_take_turns_without_starving_the_search_tiles() {
+        let (alpha, beta) = (4.0f32, 6.0f32);
+        let mut s = TileScheduler::new(6, &config(alpha, 1), 3);
+        let mut zoom_age = [0u32; 3];
+        let mut last = [0u32; 6];
+        let (mut gap, mut zoom_runs) = (0u32, 0u32);
+        for run in 1..=3000u32 {
+            for a in &mut zoom_age {
+                *a += 1;
+            }
+            let pri: Vec<f32> = zoom_age.iter().map(|&a| beta + a as f32).collect();
+            // Full attention on every search tile but the oldest: the adversary of the bound.
+            let oldest = (0..6).max_by_key(|&i| s.ages()[i]).unwrap();
+            let attention: Vec<f32> = (0..6).map(|i| if i == oldest { 0.0 } else { 1.0 }).collect();
+            for c in s.next_with_zoom(&attention, &pri) {
+                match c {
+                    ScheduledTile::Search(i) => {
+                        gap = gap.max(run - last[i]);
+                        last[i] = run;
+                    }
+                    ScheduledTile::Zoom(j) => {
+                        zoom_age[j] = 0;
+                        zoom_runs += 1;
+                    }
+                }
+            }
+        }
+        let bound = beta.max(alpha) as u32 + 6 + 3;
+        assert!(gap <= bound, "a search tile waited {gap} runs > {bound}");
+        // The zoom tiles get more than their round-robin share (3 of 9).
+        assert!(zoom_runs > 3000 / 3, "{zoom_runs}");
+        // Without zoom tiles the choice is `next`'s.
+        let mut a = TileScheduler::new(6, &SchedulerConfig::default(), 5);
+        let mut b = TileScheduler::new(6, &SchedulerConfig::default(), 5);
+        for r in 0..50 {
+            let att = [0.0, (r % 2) as f32, 0.0, 0.5, 0.0, 0.0];
+            assert_eq!(b.next_with_zoom(&att, &[]), vec![ScheduledTile::Search(a.next(&att)[0])]);
+        }
     }
 
     #[test]
