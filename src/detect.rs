@@ -22,6 +22,9 @@ pub enum DetectPass {
     FullFrame,
     /// The flight pipeline: one scheduled tile every `detect_every_n_frames` frames.
     Scheduled,
+    /// A grid of square tiles of `--grid-tile-px` (25% overlap) over the whole frame, merged:
+    /// evaluation at one scale (300 = the network's native resolution, smaller = upsampled).
+    Grid,
 }
 
 /// A relative path that does not exist from the working directory is taken from the project root.
@@ -50,13 +53,19 @@ pub fn load_detector(
     Ok((detector, labels, config))
 }
 
-fn run_pass(
+/// One pass of `pass` over `frame` (`grid_tile_px`: the tile side of [`DetectPass::Grid`]).
+pub fn run_pass(
     detector: &mut FrameDetector<OnnxTileInference>,
     pass: DetectPass,
+    grid_tile_px: u32,
     frame: &FrameInput<'_>,
     tracked: &[ehc_core::messages::PixelBox],
 ) -> Result<Vec<ehc_core::messages::Detection>> {
     let run = match pass {
+        DetectPass::Grid => {
+            detector.set_mode(DetectionMode::Tiled);
+            detector.detect_grid(frame, grid_tile_px)?
+        }
         DetectPass::AllTiles => {
             detector.set_mode(DetectionMode::Tiled);
             detector.detect_all_tiles(frame)?
@@ -80,8 +89,10 @@ pub fn detect_command(
     video: Option<&Path>,
     out: &Path,
     pass: DetectPass,
+    grid_tile_px: u32,
     max_frames: Option<u64>,
 ) -> Result<()> {
+    anyhow::ensure!(grid_tile_px >= 16, "--grid-tile-px must be at least 16 (got {grid_tile_px})");
     let (mut detector, labels, config) = load_detector(config)?;
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output directory {}", out.display()))?;
@@ -94,7 +105,7 @@ pub fn detect_command(
         let img = media::read_image(path)?;
         let frame = img.frame(0, 0.0);
         let started = Instant::now();
-        let detections = run_pass(&mut detector, pass, &frame, &[])?;
+        let detections = run_pass(&mut detector, pass, grid_tile_px, &frame, &[])?;
         let elapsed = started.elapsed();
         for d in &detections {
             writeln!(det_file, "{}", media::mot_det_line(1, d))?;
@@ -139,7 +150,7 @@ pub fn detect_command(
         let frame = img.frame(n, n as f64 / frames.fps.max(1.0));
         if pass != DetectPass::Scheduled || n % every_n == 0 {
             let tracked: Vec<_> = last.iter().map(|d| d.bbox).collect();
-            last = run_pass(&mut detector, pass, &frame, &tracked)?;
+            last = run_pass(&mut detector, pass, grid_tile_px, &frame, &tracked)?;
             for d in &last {
                 writeln!(det_file, "{}", media::mot_det_line(n + 1, d))?;
             }
@@ -232,6 +243,60 @@ pub fn bench_detector(config: &DetectorConfig, image: Option<&Path>, tiles: u32)
     }
     let per = started.elapsed().as_secs_f64() * 1e6 / f64::from(reps);
     println!("  scheduler alone (10 tracked boxes): {per:.3} µs per run (checksum {checksum})");
+    bench_scales(&mut detector, &frame, &config, tiles)
+}
+
+/// What one tile costs at each scale the scheduler places: a search tile, zoom tiles from the
+/// smallest to the largest side, and the full frame; per tile and per camera frame (one tile
+/// every `detect_every_n_frames`).
+fn bench_scales(
+    detector: &mut FrameDetector<OnnxTileInference>,
+    frame: &FrameInput<'_>,
+    config: &DetectorConfig,
+    tiles: u32,
+) -> Result<()> {
+    use ehc_detector::{TileInference, TileRect};
+    let grid = ehc_detector::TileGrid::new(
+        frame.width,
+        frame.height,
+        config.tiles.cols,
+        config.tiles.rows,
+        config.tiles.overlap,
+    )?;
+    let search = grid.tiles()[0];
+    let square = |side: u32| {
+        let side = side.min(frame.width).min(frame.height);
+        TileRect { x: (frame.width - side) / 2, y: (frame.height - side) / 2, width: side, height: side }
+    };
+    let z = &config.zoom;
+    let scales = [
+        (format!("search tile {}x{}", search.width, search.height), search),
+        (format!("zoom tile {0}x{0} (min side)", z.min_side_px), square(z.min_side_px)),
+        ("zoom tile 300x300 (native)".to_owned(), square(300)),
+        (format!("zoom tile {0}x{0} (max side)", z.max_side_px), square(z.max_side_px)),
+        (format!("full frame {}x{}", frame.width, frame.height), TileRect::full(frame.width, frame.height)),
+    ];
+    let every_n = f64::from(config.detect_every_n_frames.max(1));
+    println!("  cost per scale ({tiles} tiles each; per camera frame = per tile / {every_n}):");
+    let mut out = Vec::new();
+    let n = f64::from(tiles);
+    for (name, rect) in scales {
+        let inference = detector.inference_mut();
+        inference.infer_tile(frame, rect, &mut out)?;
+        let before = inference.times;
+        let started = Instant::now();
+        for _ in 0..tiles {
+            inference.infer_tile(frame, rect, &mut out)?;
+        }
+        let wall = ms(started.elapsed()) / n;
+        let after = inference.times;
+        println!(
+            "    {name:<30} {wall:8.3} ms per tile (resize {:6.3}, network {:7.3}), {:7.3} ms per camera frame",
+            ms(after.preprocess - before.preprocess) / n,
+            ms(after.inference - before.inference) / n,
+            wall / every_n
+        );
+    }
     Ok(())
 }
 

@@ -125,6 +125,9 @@ enum Command {
         /// How each frame is covered
         #[arg(long, value_enum, default_value_t = ehc::detect::DetectPass::AllTiles)]
         pass: ehc::detect::DetectPass,
+        /// With --pass grid: the tiles' side, pixels (300 = the network's native scale)
+        #[arg(long, value_name = "PX", default_value_t = 300)]
+        grid_tile_px: u32,
         /// With --video: stop after this many frames
         #[arg(long, value_name = "N")]
         max_frames: Option<u64>,
@@ -448,7 +451,7 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
-        Command::Detect { image, video, out, pass, max_frames, config } => {
+        Command::Detect { image, video, out, pass, grid_tile_px, max_frames, config } => {
             let cfg = load(&config.unwrap_or_else(default_config_path), None)?;
             ehc::detect::detect_command(
                 &cfg.detector,
@@ -456,6 +459,7 @@ fn run(cli: Cli) -> Result<()> {
                 video.as_deref(),
                 &out,
                 pass,
+                grid_tile_px,
                 max_frames,
             )
         }

@@ -262,6 +262,11 @@ impl<I: TileInference> FrameDetector<I> {
         &self.inference
     }
 
+    /// The tile inference, to run it on a tile directly (benchmarks).
+    pub fn inference_mut(&mut self) -> &mut I {
+        &mut self.inference
+    }
+
     /// The mode in use.
     pub fn mode(&self) -> DetectionMode {
         self.mode
