@@ -32,6 +32,17 @@ pub enum DetectorBackend {
     Simulated,
 }
 
+/// The network's output layout (see [`crate::model`] and [`crate::yolo`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectorFormat {
+    /// SSD with TFLite post-processing in the graph (the shipped model).
+    #[default]
+    Ssd,
+    /// Ultralytics YOLO v8 / v11 export: `[1, 4 + classes, anchors]`, NMS in ehc.
+    Yolo,
+}
+
 /// `[detector.tiles]`: the tile layout (see [`crate::tiles`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -57,8 +68,14 @@ impl Default for TileLayoutConfig {
 pub struct DetectorConfig {
     /// `onnx` (the network on pixels) or `simulated` (its model on the simulator's truth).
     pub backend: DetectorBackend,
+    /// `ssd` or `yolo`: the model's output layout.
+    pub format: DetectorFormat,
     /// The ONNX model (relative paths: to the working directory).
     pub model: PathBuf,
+    /// For `yolo`: a file naming the model's classes (`index name`, the model's own indexing);
+    /// absent: the model's `names` metadata.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yolo_labels: Option<PathBuf>,
     /// Its labels file.
     pub labels: PathBuf,
     /// The ONNX Runtime shared library (`ORT_DYLIB_PATH` overrides it).
@@ -100,6 +117,8 @@ impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
             backend: DetectorBackend::Onnx,
+            format: DetectorFormat::Ssd,
+            yolo_labels: None,
             model: "assets/models/ssd_mobilenet_v2_coco_quant.onnx".into(),
             labels: "assets/models/coco_labels.txt".into(),
             onnxruntime_library: "vendor/onnxruntime/libonnxruntime.so.1.32.0".into(),

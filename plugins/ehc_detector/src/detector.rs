@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use ehc_core::messages::{Detection, DetectorFocus, PixelBox, TruthCamera, TruthObject};
 
-use crate::config::{DetectionMode, DetectorConfig};
+use crate::config::{DetectionMode, DetectorConfig, DetectorFormat};
 use crate::error::DetectorError;
 use crate::labels::LabelMap;
 use crate::merge::{MergeParams, TileDetection, merge_detections};
@@ -20,6 +20,7 @@ use crate::resize::TileResizer;
 use crate::runtime::{OnnxRuntime, resolve_library_path};
 use crate::scheduler::{ScheduledTile, TileScheduler, attention_from_boxes};
 use crate::tiles::{CutEdges, TileGrid, TileRect};
+use crate::yolo::YoloModel;
 use crate::zoom::{TrackedBox, ZoomAges, ZoomConfig, ZoomKey, ZoomTile};
 
 /// One frame as the detector sees it.
@@ -63,9 +64,17 @@ pub struct StageTimes {
     pub postprocess: Duration,
 }
 
-/// The real network on a tile: crop and resize to 300×300, run, map boxes back.
+/// The network behind [`OnnxTileInference`].
+pub enum Network {
+    /// SSD: the tile resized (stretched) to 300×300.
+    Ssd(SsdModel),
+    /// YOLO: the tile letterboxed into the model's input.
+    Yolo(Box<YoloModel>),
+}
+
+/// The real network on a tile: crop and resize (SSD) or letterbox (YOLO), run, map boxes back.
 pub struct OnnxTileInference {
-    model: SsdModel,
+    model: Network,
     resizer: TileResizer,
     input: Vec<u8>,
     raw: Vec<RawDetection>,
@@ -78,12 +87,36 @@ impl OnnxTileInference {
     /// execution provider and threads.
     pub fn load(config: &DetectorConfig) -> Result<Self, DetectorError> {
         let runtime = OnnxRuntime::load(&resolve_library_path(&config.onnxruntime_library))?;
-        let model = SsdModel::load(&runtime, &config.model, SessionOptions::from_config(config))?;
-        Ok(Self::new(model))
+        let options = SessionOptions::from_config(config);
+        match config.format {
+            DetectorFormat::Ssd => Ok(Self::new(SsdModel::load(&runtime, &config.model, options)?)),
+            DetectorFormat::Yolo => {
+                let labels = LabelMap::read(&config.labels)?;
+                let model = YoloModel::load(
+                    &runtime,
+                    &config.model,
+                    options,
+                    &labels,
+                    config.yolo_labels.as_deref(),
+                    config.confidence_threshold,
+                    config.nms_iou,
+                )?;
+                Ok(Self::with_network(Network::Yolo(Box::new(model))))
+            }
+        }
     }
 
-    /// Wraps a loaded model.
+    /// Wraps a loaded SSD.
     pub fn new(model: SsdModel) -> Self {
+        Self::with_network(Network::Ssd(model))
+    }
+
+    /// Wraps a loaded YOLO model.
+    pub fn yolo(model: YoloModel) -> Self {
+        Self::with_network(Network::Yolo(Box::new(model)))
+    }
+
+    fn with_network(model: Network) -> Self {
         Self {
             model,
             resizer: TileResizer::new(),
@@ -93,8 +126,8 @@ impl OnnxTileInference {
         }
     }
 
-    /// The model.
-    pub fn model(&self) -> &SsdModel {
+    /// The network.
+    pub fn network(&self) -> &Network {
         &self.model
     }
 }
@@ -108,10 +141,20 @@ impl TileInference for OnnxTileInference {
     ) -> Result<(), DetectorError> {
         check_frame(frame)?;
         let t0 = Instant::now();
-        self.resizer.resize(frame.rgb, frame.width, tile, INPUT_SIDE, INPUT_SIDE, &mut self.input);
-        let t1 = Instant::now();
-        self.model.infer(&self.input, &mut self.raw)?;
-        let t2 = Instant::now();
+        let (t1, t2) = match &mut self.model {
+            Network::Ssd(model) => {
+                self.resizer.resize(frame.rgb, frame.width, tile, INPUT_SIDE, INPUT_SIDE, &mut self.input);
+                let t1 = Instant::now();
+                model.infer(&self.input, &mut self.raw)?;
+                (t1, Instant::now())
+            }
+            Network::Yolo(model) => {
+                let letterbox = model.prepare(frame.rgb, frame.width, tile);
+                let t1 = Instant::now();
+                model.run(&letterbox, tile, &mut self.raw)?;
+                (t1, Instant::now())
+            }
+        };
         out.clear();
         out.extend(self.raw.iter().map(|r| Detection {
             bbox: tile.to_frame(r.x_min, r.y_min, r.x_max, r.y_max),

@@ -33,7 +33,9 @@
 //! The simulated detector is always synchronous, so a simulated run is deterministic for its seed.
 //!
 //! # Configuration
-//! `[detector]` ([`DetectorConfig`]): `backend = "onnx" | "simulated"`, `model`, `labels`, `onnxruntime_library` (or
+//! `[detector]` ([`DetectorConfig`]): `backend = "onnx" | "simulated"`, `format = "ssd" | "yolo"`
+//! (ultralytics v8/v11 exports, [`yolo`]; `yolo_labels` names their classes if the model's
+//! metadata does not), `model`, `labels`, `onnxruntime_library` (or
 //! `ORT_DYLIB_PATH`), `execution_provider = "cpu" | "cuda" | "tensorrt"` (see [`runtime`]),
 //! `mode = "tiled" | "full_frame"`, `detect_every_n_frames = 3`, `confidence_threshold = 0.5`,
 //! `classes = ["elephant", "person", "car", "truck"]`, `nms_iou = 0.5`,
@@ -75,9 +77,10 @@ pub mod runtime;
 pub mod scheduler;
 pub mod simulated;
 pub mod tiles;
+pub mod yolo;
 pub mod zoom;
 
-pub use config::{DetectionMode, DetectorBackend, DetectorConfig, TileLayoutConfig};
+pub use config::{DetectionMode, DetectorBackend, DetectorConfig, DetectorFormat, TileLayoutConfig};
 pub use detector::{
     DetectionRun, DetectorStats, FrameDetector, FrameInput, OnnxTileInference, StageTimes, TileInference,
 };
@@ -89,4 +92,5 @@ pub use runtime::{ExecutionProvider, OnnxRuntime, resolve_library_path};
 pub use scheduler::{SchedulerConfig, TileScheduler};
 pub use simulated::{SimulatedDetectorConfig, SimulatedSsd};
 pub use tiles::{TileGrid, TileRect};
+pub use yolo::YoloModel;
 pub use zoom::{TrackedBox, ZoomConfig};
