@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::runtime::ExecutionProvider;
 use crate::scheduler::SchedulerConfig;
 use crate::simulated::SimulatedDetectorConfig;
+use crate::zoom::ZoomConfig;
 
 /// Whether the network sees the tiles or the whole frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -29,6 +30,17 @@ pub enum DetectorBackend {
     Onnx,
     /// [`SimulatedSsd`](crate::simulated::SimulatedSsd) on `CameraTruth` (simulated runs).
     Simulated,
+}
+
+/// The network's output layout (see [`crate::model`] and [`crate::yolo`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectorFormat {
+    /// SSD with TFLite post-processing in the graph (the shipped model).
+    #[default]
+    Ssd,
+    /// Ultralytics YOLO v8 / v11 export: `[1, 4 + classes, anchors]`, NMS in ehc.
+    Yolo,
 }
 
 /// `[detector.tiles]`: the tile layout (see [`crate::tiles`]).
@@ -56,8 +68,14 @@ impl Default for TileLayoutConfig {
 pub struct DetectorConfig {
     /// `onnx` (the network on pixels) or `simulated` (its model on the simulator's truth).
     pub backend: DetectorBackend,
+    /// `ssd` or `yolo`: the model's output layout.
+    pub format: DetectorFormat,
     /// The ONNX model (relative paths: to the working directory).
     pub model: PathBuf,
+    /// For `yolo`: a file naming the model's classes (`index name`, the model's own indexing);
+    /// absent: the model's `names` metadata.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yolo_labels: Option<PathBuf>,
     /// Its labels file.
     pub labels: PathBuf,
     /// The ONNX Runtime shared library (`ORT_DYLIB_PATH` overrides it).
@@ -89,6 +107,8 @@ pub struct DetectorConfig {
     pub tiles: TileLayoutConfig,
     /// `[detector.scheduler]`.
     pub scheduler: SchedulerConfig,
+    /// `[detector.zoom]`.
+    pub zoom: ZoomConfig,
     /// `[detector.simulated]`.
     pub simulated: SimulatedDetectorConfig,
 }
@@ -97,6 +117,8 @@ impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
             backend: DetectorBackend::Onnx,
+            format: DetectorFormat::Ssd,
+            yolo_labels: None,
             model: "assets/models/ssd_mobilenet_v2_coco_quant.onnx".into(),
             labels: "assets/models/coco_labels.txt".into(),
             onnxruntime_library: "vendor/onnxruntime/libonnxruntime.so.1.32.0".into(),
@@ -113,6 +135,7 @@ impl Default for DetectorConfig {
             run_on_task_pool: true,
             tiles: TileLayoutConfig::default(),
             scheduler: SchedulerConfig::default(),
+            zoom: ZoomConfig::default(),
             simulated: SimulatedDetectorConfig::default(),
         }
     }
@@ -148,6 +171,7 @@ impl Validate for DetectorConfig {
         v.range("scheduler.attention_weight", self.scheduler.attention_weight.into(), 0.0, 1000.0);
         let tiles = self.tiles.cols * self.tiles.rows;
         v.range("scheduler.tiles_per_run", self.scheduler.tiles_per_run.into(), 1.0, tiles.max(1).into());
+        v.section("zoom", &self.zoom);
         v.section("simulated", &self.simulated);
     }
 }
