@@ -22,3 +22,4 @@ mod sensors;
 mod sim_outputs;
 mod slurm_local;
 mod tracking;
+mod zoom_tiles;
