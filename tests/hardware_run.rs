@@ -1,11 +1,13 @@
 //! `ehc run` end to end with all three hardware paths faked by real transports: an autopilot
-//! played by pymavlink (`plugins/ehc_mavlink/tests/mavlink_peer.py`, which ehc did not write)
-//! on UDP loopback, the XBee as a pty pair carrying sealed collar reports, and the camera as a
-//! video file (Debian opencv-doc's vtest.avi). A collar reports from inside the farm; the ground
-//! base dispatches; the drone arms (PX4 sequence: setpoint stream, OFFBOARD, arm), takes off,
-//! flies to the tag, switches the camera on and runs the detector and tracker on the frames,
-//! finds no elephant (vtest shows people), gives up, flies home, lands and disarms; `--once`
-//! then ends the run. The test asserts on what the autopilot decoded and on ehc's own log.
+//! played by pymavlink (`plugins/ehc_mavlink/tests/mavlink_peer.py`, which ehc did not write,
+//! as ArduCopter or PX4 by its `--profile`) on UDP loopback, the XBee as a pty pair carrying
+//! sealed collar reports, and the camera as a video file (Debian opencv-doc's vtest.avi). A
+//! collar reports from inside the farm; the ground base dispatches; the drone arms and takes off
+//! (PX4: setpoint stream, OFFBOARD, arm; ArduPilot: GUIDED, arm, NAV_TAKEOFF, no setpoint until
+//! airborne), flies to the tag, switches the camera on and runs the detector and tracker on the
+//! frames, finds no elephant (vtest shows people), gives up, flies home, lands and disarms;
+//! `--once` then ends the run. A waypoint patrol flies the same way in `mode = "waypoints"`.
+//! The tests assert on what the autopilot decoded and did and on ehc's own log.
 //!
 //! pymavlink comes from `scripts/setup.sh` (`vendor/pymavlink-venv`) or `EHC_PYTHON`; without it
 //! the test fails naming the setup script.
@@ -148,9 +150,17 @@ impl Flight {
     }
 }
 
-/// Runs `ehc run EHC_ARGS` against the pymavlink autopilot (with `PEER_ARGS`), a pty XBee
-/// carrying tag 1's reports from [`TAG_AT`], and vtest.avi as the camera.
-fn fly(tag: &str, ehc_args: &[&str], peer_args: &[&str]) -> Flight {
+/// Runs `ehc run EHC_ARGS` (with `extra_toml` overlaid) against the pymavlink autopilot as
+/// `profile` (with `PEER_ARGS`), a pty XBee carrying tag 1's reports from [`TAG_AT`], and
+/// vtest.avi as the camera.
+fn fly(
+    tag: &str,
+    profile: &str,
+    mode: &str,
+    ehc_args: &[&str],
+    peer_args: &[&str],
+    extra_toml: &str,
+) -> Flight {
     assert!(Path::new(common::VTEST).exists(), "{} missing: run scripts/setup.sh", common::VTEST);
     let dir = common::temp_dir(tag);
     let port = free_udp_port();
@@ -183,6 +193,7 @@ backend = "onnx"
 output = "pixels"
 
 [mission]
+mode = "{mode}"
 landing_speed_m_s = 1.5
 
 [mission.herd]
@@ -193,6 +204,7 @@ acquire_timeout_s = 6.0
 
 [mission.failsafe]
 min_altitude_m = 5.0
+{extra_toml}
 "#,
         vtest = common::VTEST
     );
@@ -217,8 +229,8 @@ min_altitude_m = 5.0
     let report = dir.join("peer.json");
     let mut peer = Command::new(python())
         .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("plugins/ehc_mavlink/tests/mavlink_peer.py"))
-        .args(["--connect", &format!("udpout:127.0.0.1:{port}"), "--firmware", "px4"])
-        .args(["--duration", "140", "--fly-yaw", "--auto-disarm", "2", "--exit-after-landing", "3"])
+        .args(["--connect", &format!("udpout:127.0.0.1:{port}"), "--profile", profile])
+        .args(["--duration", "140", "--fly-yaw", "--exit-after-landing", "3"])
         .args(peer_args)
         .arg("--report")
         .arg(&report)
@@ -248,7 +260,7 @@ min_altitude_m = 5.0
 
 #[test]
 fn a_short_sortie_runs_end_to_end_on_fake_devices() {
-    let f = fly("hardware-run", &["--once", "--duration", "150"], &[]);
+    let f = fly("hardware-run", "px4", "herd", &["--once", "--duration", "150"], &[], "");
     let Flight { events, run, peer: p, stdout, reports_sent } = &f;
     let reports_sent = *reports_sent;
     // ehc's log: the whole sortie, in order, every line with its reason.
@@ -311,7 +323,14 @@ fn an_autopilot_gone_silent_in_flight_is_a_lost_link_and_the_mission_stops_comma
     // The autopilot stops sending 10 s in (after take-off); ehc must say so within
     // `link_timeout_s` (3 s), go to LinkLost, and stop streaming setpoints.
     let silent_after = 10.0;
-    let f = fly("hardware-link-lost", &["--duration", "22"], &["--silent-after", "10", "--duration", "24"]);
+    let f = fly(
+        "hardware-link-lost",
+        "px4",
+        "herd",
+        &["--duration", "22"],
+        &["--silent-after", "10", "--duration", "24"],
+        "",
+    );
     let kinds = f.kinds();
     let at = |k: &str| kinds.iter().position(|x| *x == k).unwrap_or_else(|| panic!("no {k} in {kinds:?}"));
     assert!(at("fc_armed") < at("fc_link_lost"), "{kinds:?}");
@@ -334,6 +353,108 @@ fn an_autopilot_gone_silent_in_flight_is_a_lost_link_and_the_mission_stops_comma
     assert!(last_setpoint < last_heartbeat + 3.0 + 1.5 + 0.5 + 0.5, "still streaming at {last_setpoint} s");
     assert!(p["flight"]["max_up_m"].as_f64().unwrap() > 5.0);
     assert!(f.stdout.contains("ended by duration"), "{}", f.stdout);
+}
+
+/// The peer's events named `what`.
+fn peer_events<'a>(peer: &'a Value, what: &str) -> Vec<&'a Value> {
+    peer["events"].as_array().unwrap().iter().filter(|e| e["what"] == what).collect()
+}
+
+fn peer_t(peer: &Value, what: &str) -> f64 {
+    peer_events(peer, what).first().unwrap_or_else(|| panic!("no {what} in {}", peer["events"]))["t"]
+        .as_f64()
+        .unwrap()
+}
+
+/// Event `kind`'s mission time, the `n`-th of that kind.
+fn event_t(events: &[Value], kind: &str, n: usize) -> f64 {
+    events.iter().filter(|e| e["kind"] == kind).nth(n).unwrap_or_else(|| panic!("no {kind} #{n}"))["time_s"]
+        .as_f64()
+        .unwrap()
+}
+
+/// The same sortie against the ArduCopter profile, booting as ArduPilot does: no EKF origin
+/// (0°, 0°) for 4 s, no SYS_STATUS for 3 s. Why 1: the takeoff is not cancelled by a setpoint;
+/// Why 2, 3: nothing dispatches or arms before the state is complete, and no battery failsafe
+/// fires on a battery never reported; Why 5: each transition once, one sortie.
+#[test]
+fn the_same_sortie_flies_against_ardupilot() {
+    let f = fly(
+        "hardware-ardupilot",
+        "ardupilot",
+        "herd",
+        &["--once", "--duration", "150"],
+        &["--origin-after", "4", "--battery-after", "3"],
+        "",
+    );
+    let kinds = f.kinds();
+    let at = |k: &str| kinds.iter().position(|x| *x == k).unwrap_or_else(|| panic!("no {k} in {kinds:?}"));
+    let order =
+        ["fc_state_complete", "dispatch", "fc_armed", "fc_airborne", "transit", "acquire", "land", "landed"];
+    let positions: Vec<usize> = order.iter().map(|k| at(k)).collect();
+    assert!(positions.windows(2).all(|w| w[0] < w[1]), "{kinds:?}");
+    for once in ["dispatch", "transit", "acquire", "land", "landed", "fc_armed"] {
+        assert_eq!(kinds.iter().filter(|k| **k == once).count(), 1, "{once}: {kinds:?}");
+    }
+    assert!(!kinds.iter().any(|k| k.starts_with("fc_takeoff_failed") || *k == "takeoff_failed"), "{kinds:?}");
+    let run = &f.run;
+    assert_eq!(run["ended_because"], "mission_over", "{run:#}");
+    assert_eq!(run["final_state"], "Idle");
+    assert_eq!(run["sorties_completed"], 1);
+    assert_eq!(run["failsafes"], serde_json::json!([]));
+    assert_eq!(run["devices"]["fc_firmware"], "ArduPilot");
+    let p = &f.peer;
+    assert!(peer_events(p, "takeoff_cancelled").is_empty(), "{}", p["events"]);
+    assert_eq!(p["flight"]["arms"], 1);
+    assert!(p["flight"]["max_up_m"].as_f64().unwrap() > 8.0);
+    assert_eq!(peer_events(p, "disarm")[0]["why"], "DISARM_DELAY");
+    // Nothing was asked of the autopilot before its origin.
+    let origin = peer_t(p, "origin");
+    let first =
+        p["commands"].as_array().unwrap().iter().find(|c| c["name"] == "MAV_CMD_DO_SET_MODE").unwrap();
+    assert!(first["t"].as_f64().unwrap() > origin, "GUIDED asked before the EKF origin");
+    // The startup check named ArduPilot's unsafe defaults.
+    assert_eq!(f.events.iter().filter(|e| e["kind"] == "fc_param_unsafe").count(), 3, "{kinds:?}");
+}
+
+/// A waypoint patrol against the ArduCopter profile at its 10 Hz telemetry. Why 4: a 3 s hold
+/// lasts 3 s; Why 6: `--once` ends the run and `run.json` describes it.
+#[test]
+fn a_waypoint_patrol_holds_its_seconds_and_once_ends_it() {
+    let waypoints = r#"
+[[mission.waypoints]]
+position_m = [0.0, 0.0, 10.0]
+hold_s = 3.0
+
+[[mission.waypoints]]
+position_m = [30.0, 0.0, 10.0]
+
+[[mission.waypoints]]
+position_m = [30.0, 0.0, 0.0]
+land = true
+"#;
+    let f =
+        fly("hardware-waypoints", "ardupilot", "waypoints", &["--once", "--duration", "150"], &[], waypoints);
+    let kinds = f.kinds();
+    let run = &f.run;
+    assert_eq!(run["ended_because"], "mission_over", "{run:#}\n{kinds:?}");
+    assert_eq!(run["final_state"], "waypoints complete");
+    let v = &run["vehicle"];
+    assert!(v["landed"].as_bool().unwrap() && !v["armed"].as_bool().unwrap(), "{run:#}");
+    assert!((v["position_m"][0].as_f64().unwrap() - 30.0).abs() < 3.0, "{v}");
+    assert!((v["battery"].as_f64().unwrap() - 0.87).abs() < 1e-3, "{v}");
+    let wanted = ["waypoint_reached", "hold_done", "waypoint_reached", "landed", "mission_complete"];
+    let mission: Vec<&str> = kinds.iter().copied().filter(|k| wanted.contains(k)).collect();
+    assert_eq!(mission, wanted, "{kinds:?}");
+    let held = event_t(&f.events, "hold_done", 0) - event_t(&f.events, "waypoint_reached", 0);
+    assert!((held - 3.0).abs() < 0.3, "a 3 s hold lasted {held:.2} s");
+    let p = &f.peer;
+    assert!(peer_events(p, "takeoff_cancelled").is_empty(), "{}", p["events"]);
+    // ArduCopter's DISARM_DELAY after the touchdown.
+    let disarm = peer_events(p, "disarm");
+    assert_eq!(disarm[0]["why"], "DISARM_DELAY");
+    let delay = disarm[0]["t"].as_f64().unwrap() - peer_t(p, "touchdown");
+    assert!((9.9..11.0).contains(&delay), "disarmed {delay:.1} s after the touchdown");
 }
 
 /// `ehc run` with `extra` TOML overlaid on a config whose devices exist (a pty XBee, the

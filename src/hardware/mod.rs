@@ -30,7 +30,7 @@ use ehc_camera::{VideoCaptureCamera, VideoCaptureCameraPlugin};
 use ehc_core::prelude::*;
 use ehc_detector::DetectorBackend;
 use ehc_mavlink::{MavlinkPlugin, MavlinkStatus};
-use ehc_mission::{MissionState, Sortie};
+use ehc_mission::{MissionState, ScriptedMission, Sortie};
 use ehc_tag_radio::{RadioLinkStats, SerialLinkStats, SerialXbeePlugin};
 use serde::Serialize;
 
@@ -150,15 +150,21 @@ struct HardwareLog {
     detector_runs: u64,
     max_tracks: usize,
     write_failed: bool,
+    /// The latest vehicle state, whatever the mission.
+    vehicle: Option<VehicleState>,
 }
 
 fn log_events(
     mut log: ResMut<HardwareLog>,
+    mut states: MessageReader<VehicleState>,
     mut events: MessageReader<MissionEvent>,
     mut detections: MessageReader<Detections>,
     mut tracks: MessageReader<Tracks>,
 ) {
     let log = &mut *log;
+    if let Some(v) = states.read().last() {
+        log.vehicle = Some(*v);
+    }
     log.detector_runs += detections.read().count() as u64;
     if let Some(n) = tracks.read().map(|t| t.tracks.len()).max() {
         log.max_tracks = log.max_tracks.max(n);
@@ -233,6 +239,7 @@ pub fn hardware_app(cfg: &EhcConfig, out_dir: &Path, echo_events: bool) -> Resul
             detector_runs: 0,
             max_tracks: 0,
             write_failed: false,
+            vehicle: None,
         })
         .add_systems(FixedPostUpdate, log_events);
     app.finish();
@@ -240,13 +247,28 @@ pub fn hardware_app(cfg: &EhcConfig, out_dir: &Path, echo_events: bool) -> Resul
     Ok(app)
 }
 
+/// The mission has nothing more to do (herding: a sortie flown back to Idle, or the flight
+/// controller flying by itself; waypoints: all flown) and the vehicle is landed and disarmed.
 fn mission_over(world: &World) -> bool {
-    let (Some(sortie), Some(state)) =
-        (world.get_resource::<Sortie>(), world.get_resource::<State<MissionState>>())
-    else {
-        return false;
+    let herding = match (world.get_resource::<Sortie>(), world.get_resource::<State<MissionState>>()) {
+        (Some(sortie), Some(state)) => sortie.over(*state.get()),
+        _ => false,
     };
-    sortie.over(*state.get()) && sortie.vehicle.is_some_and(|v| v.landed && !v.armed)
+    let scripted = world.get_resource::<ScriptedMission>().is_some_and(|m| m.complete);
+    let vehicle = world.resource::<HardwareLog>().vehicle;
+    (herding || scripted) && vehicle.is_some_and(|v| v.landed && !v.armed)
+}
+
+/// The mission's state for `run.json`: the herding state, or where the waypoints are.
+fn mission_state_name(world: &World) -> String {
+    if let Some(s) = world.get_resource::<State<MissionState>>() {
+        return s.get().name().into();
+    }
+    match world.get_resource::<ScriptedMission>() {
+        Some(m) if m.complete => "waypoints complete".into(),
+        Some(m) => format!("waypoint {}", m.current),
+        None => "none".into(),
+    }
 }
 
 /// Run `cfg` on the hardware until a signal, the duration, or (with `once`) the mission's end.
@@ -288,7 +310,7 @@ pub fn run_hardware(cfg: &EhcConfig, options: &HardwareOptions) -> Result<Hardwa
 fn summarise(app: &App, ended_because: &str, wall_seconds: f64) -> HardwareSummary {
     let world = app.world();
     let sortie = world.get_resource::<Sortie>().cloned().unwrap_or_default();
-    let state = world.get_resource::<State<MissionState>>().map_or("none", |s| s.get().name());
+    let state = mission_state_name(world);
     let log = world.resource::<HardwareLog>();
     let camera = world.resource::<VideoCaptureCamera>();
     let serial = world.resource::<SerialLinkStats>();
@@ -299,12 +321,12 @@ fn summarise(app: &App, ended_because: &str, wall_seconds: f64) -> HardwareSumma
         ended_because: ended_because.into(),
         wall_seconds,
         steps: world.resource::<ControlStep>().index.wrapping_add(1),
-        final_state: state.into(),
+        final_state: state,
         sorties_completed: sortie.completed,
         sorties_aborted: sortie.aborted,
         failsafes: sortie.failsafes.clone(),
         events: log.events,
-        vehicle: sortie.vehicle.map(|v| VehicleSummary {
+        vehicle: log.vehicle.map(|v| VehicleSummary {
             armed: v.armed,
             landed: v.landed,
             position_m: v.position_m.to_array(),

@@ -13,8 +13,12 @@
 //! * **Link loss**: no HEARTBEAT from it for `link_timeout_s` → event `fc_link_lost`; the next
 //!   one → `fc_link_restored`.
 //! * **Telemetry**: HEARTBEAT (armed flag, custom mode), GLOBAL_POSITION_INT, ATTITUDE,
-//!   SYS_STATUS, BATTERY_STATUS, EXTENDED_SYS_STATE merged into one [`Telemetry`]; on connect
-//!   the rates are asked for with MAV_CMD_SET_MESSAGE_INTERVAL.
+//!   SYS_STATUS, BATTERY_STATUS, EXTENDED_SYS_STATE, GPS_RAW_INT, HOME_POSITION /
+//!   GPS_GLOBAL_ORIGIN merged into one [`Telemetry`]; on connect the rates are asked for with
+//!   MAV_CMD_SET_MESSAGE_INTERVAL. It is handed on only once complete ([`Telemetry::missing`]):
+//!   a position only after a 3-D fix and an EKF origin (ArduPilot sends GLOBAL_POSITION_INT at
+//!   0°, 0° until its EKF has one), a battery only after the first report of the charge left;
+//!   until then `fc_state_incomplete` names what is missing (and nothing arms).
 //! * **Commands** go out one at a time as COMMAND_LONG (the MAVLink command protocol: a
 //!   component handles one command at a time). No COMMAND_ACK within `command_ack_timeout_s`
 //!   → resent with `confirmation` + 1, up to `command_retries` times, then `fc_command_timeout`.
@@ -24,13 +28,25 @@
 //!   SET_POSITION_TARGET_LOCAL_NED (frame and type mask: [`crate::frames`]) while the autonomy
 //!   refreshed it within `setpoint_hold_s`; then the stream stops and the autopilot's own
 //!   offboard-loss failsafe takes over (PX4 COM_OF_LOSS_T, ArduPilot GUID_TIMEOUT).
-//! * **Arming**, as the simulator does it: a setpoint asking to climb (> 0.1 m/s) while the
-//!   vehicle is landed and disarmed starts the sequence — PX4: keep streaming for
-//!   `offboard_prestream_s` (PX4 refuses OFFBOARD without a setpoint stream), OFFBOARD, arm; the
-//!   climbing setpoints then take off. ArduPilot: GUIDED, arm, MAV_CMD_NAV_TAKEOFF to
-//!   `takeoff_altitude_m` (ArduCopter ignores velocity setpoints on the ground). A step that is
-//!   refused or times out ends the sequence (`fc_arming_failed`); it is tried again after
-//!   `arm_retry_after_s` while the climb is still asked.
+//! * **Arming and takeoff, per autopilot** (the profile is the firmware named by the
+//!   HEARTBEAT): a setpoint asking to climb (> 0.1 m/s) while the vehicle is landed, disarmed
+//!   and its state complete starts the sequence.
+//!   - PX4: keep streaming for `offboard_prestream_s` (PX4 refuses OFFBOARD without a setpoint
+//!     stream), OFFBOARD, arm; the climbing setpoints then take off.
+//!   - ArduPilot: GUIDED, arm, MAV_CMD_NAV_TAKEOFF to `takeoff_altitude_m`, and **no setpoint
+//!     from the takeoff command until the vehicle is airborne** (EXTENDED_SYS_STATE IN_AIR;
+//!     without it, 90% of the takeoff height): ArduCopter replaces a running takeoff by velocity control on
+//!     any velocity target, and velocity control holds a landed vehicle at ground idle
+//!     (`ArduCopter/mode_guided.cpp`), after which it disarms (`DISARM_DELAY`).
+//!     Not airborne within `takeoff_timeout_s`, or disarmed meanwhile → `fc_takeoff_failed`,
+//!     and no new attempt until the autonomy stops asking for a climb.
+//!
+//!   A step that is refused or times out ends the sequence (`fc_arming_failed`); it is tried
+//!   again after `arm_retry_after_s` while the climb is still asked.
+//! * **Failsafe parameters**: once the firmware is known, PARAM_REQUEST_READ for the
+//!   parameters that decide what the autopilot does when ehc stops (ArduPilot `SYSID_MYGCS`,
+//!   `FS_GCS_ENABLE`, `GUID_TIMEOUT`; PX4 `COM_OF_LOSS_T`, `COM_OBL_RC_ACT`); each unsafe
+//!   value → `fc_param_unsafe` saying what to set (the table: `docs/jetson.md`).
 //! * **Mode watch**: armed in our mode and the HEARTBEAT reports another (a pilot took over,
 //!   a failsafe) → `fc_mode_lost`, once; nothing seizes the vehicle back.
 //! * **Gimbal** (MAVLink gimbal protocol v2), once the autonomy asks for a pitch
@@ -55,6 +71,9 @@ pub const GIMBAL_RATE_HZ: f64 = 10.0;
 
 /// A climb faster than this, m/s, while landed and disarmed asks for arming (as the simulator).
 pub const ARM_CLIMB_THRESHOLD_M_S: f32 = 0.1;
+
+/// Without EXTENDED_SYS_STATE, an ArduPilot takeoff is done at this share of its height.
+pub const AIRBORNE_SHARE_OF_TAKEOFF: f32 = 0.9;
 
 /// PX4 custom mode: main mode in bits 16..24, sub mode in bits 24..32 (PX4 `px4_custom_mode.h`).
 pub mod px4 {
@@ -162,6 +181,14 @@ pub struct Telemetry {
     pub has_attitude: bool,
     /// The gimbal's pitch below the horizon, degrees (GIMBAL_DEVICE_ATTITUDE_STATUS), once heard.
     pub gimbal_pitch_deg: Option<f32>,
+    /// GPS_RAW_INT's fix type, once heard.
+    pub gps_fix: Option<GpsFixType>,
+    /// The autopilot has a home or an EKF origin (HOME_POSITION or GPS_GLOBAL_ORIGIN heard):
+    /// before that its GLOBAL_POSITION_INT is not a position (ArduPilot sends 0°, 0°).
+    pub origin_known: bool,
+    /// The charge left has been reported (SYS_STATUS or BATTERY_STATUS with a known
+    /// `battery_remaining`): before that `battery.remaining` is not a measurement.
+    pub battery_known: bool,
 }
 
 impl Telemetry {
@@ -177,13 +204,55 @@ impl Telemetry {
             Some(_) => false,
         }
     }
+
+    /// What the vehicle state still lacks, in words; empty once it is complete. Nothing acts
+    /// on a state that is not: no position before a 3-D fix and an origin (and never 0°, 0°),
+    /// no battery before the first report of the charge left.
+    pub fn missing(&self) -> Vec<String> {
+        let mut missing = Vec::new();
+        let fix = self.gps_fix.map_or(0, |f| f as u8);
+        if fix < GpsFixType::GPS_FIX_TYPE_3D_FIX as u8 {
+            missing.push(match self.gps_fix {
+                Some(f) => format!("a 3-D GPS fix (GPS_RAW_INT says {f:?})"),
+                None => "a 3-D GPS fix (no GPS_RAW_INT yet)".to_string(),
+            });
+        }
+        if !self.origin_known {
+            missing.push("the EKF origin (no HOME_POSITION or GPS_GLOBAL_ORIGIN yet)".to_string());
+        }
+        if !self.has_position {
+            missing.push("a position (no GLOBAL_POSITION_INT yet)".to_string());
+        } else if self.lat_deg == 0.0 && self.lon_deg == 0.0 {
+            missing.push("a position (GLOBAL_POSITION_INT at 0°, 0°: the EKF has no origin)".to_string());
+        }
+        if !self.has_attitude {
+            missing.push("an attitude (no ATTITUDE yet)".to_string());
+        }
+        if !self.battery_known {
+            missing.push("the battery's charge (no SYS_STATUS yet)".to_string());
+        }
+        missing
+    }
+
+    /// Off the ground by the autopilot's own account: EXTENDED_SYS_STATE says in the air
+    /// (ArduCopter reports TAKEOFF until its takeoff has reached the commanded height, then
+    /// IN_AIR: `Copter::landed_state`), or, where it says nothing, at least `height_m` above home.
+    pub fn airborne(&self, height_m: f32) -> bool {
+        match self.landed_state {
+            Some(MavLandedState::MAV_LANDED_STATE_IN_AIR) => true,
+            Some(MavLandedState::MAV_LANDED_STATE_UNDEFINED) | None => self.relative_alt_m >= height_m,
+            Some(_) => false,
+        }
+    }
 }
 
 /// Something the autonomy should know, as a `MissionEvent` kind and reason.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LinkEvent {
     /// `fc_connected`, `fc_link_lost`, `fc_link_restored`, `fc_command_rejected`,
-    /// `fc_command_timeout`, `fc_mode_refused`, `fc_arming_failed`, `fc_armed`, `fc_mode_lost`.
+    /// `fc_command_timeout`, `fc_mode_refused`, `fc_arming_failed`, `fc_armed`, `fc_mode_lost`,
+    /// `fc_takeoff_failed`, `fc_airborne`, `fc_gimbal_unavailable`, `fc_state_incomplete`,
+    /// `fc_state_complete`, `fc_param_unsafe`, `fc_params_read`.
     pub kind: &'static str,
     /// Human-readable.
     pub reason: String,
@@ -264,8 +333,21 @@ pub enum ArmingStep {
     Mode,
     /// Waiting for the arm command's ACK.
     Arm,
-    /// ArduPilot: waiting for the takeoff command's ACK.
+    /// ArduPilot: waiting for the takeoff command's ACK (setpoints held back).
     Takeoff,
+    /// ArduPilot: the takeoff runs; setpoints are held back (ArduCopter replaces a running
+    /// takeoff by velocity control on any velocity target, and velocity control keeps a landed
+    /// vehicle at ground idle) until it is airborne. Failed if not airborne by `until_s`, or if
+    /// it disarms.
+    Climbing {
+        /// The takeoff has failed if still not airborne then.
+        until_s: f64,
+        /// Heartbeats received when the takeoff was accepted: a later one that says disarmed is
+        /// a disarm during the takeoff (the arm was accepted before).
+        heartbeats_before: u64,
+    },
+    /// The takeoff failed: nothing is tried again until the autonomy stops asking for a climb.
+    TakeoffFailed,
     /// Accepted; waiting for the HEARTBEAT to say armed, until this time.
     Confirm {
         /// Give up then.
@@ -278,6 +360,96 @@ pub enum ArmingStep {
     },
 }
 
+impl ArmingStep {
+    /// Whether the setpoint stream is held back in this step.
+    pub fn holds_setpoints(self) -> bool {
+        matches!(self, ArmingStep::Takeoff | ArmingStep::Climbing { .. })
+    }
+}
+
+/// A failsafe parameter read from the autopilot at start, and what makes its value unsafe for
+/// a companion computer that flies by velocity setpoints (see `docs/jetson.md`).
+#[derive(Debug)]
+struct ParamRule {
+    name: &'static str,
+    /// Why `value` is unsafe, if it is.
+    unsafe_because: fn(value: f32, cfg: &MavlinkConfig) -> Option<String>,
+}
+
+/// ArduCopter: the GCS failsafe counts only heartbeats from `SYSID_MYGCS` (ArduPilot
+/// `GCS_MAVLink/GCS_Common.cpp`, `handle_heartbeat`; failsafe in `ArduCopter/events.cpp`),
+/// `FS_GCS_ENABLE` = 0 disables it, and `GUID_TIMEOUT` is how long GUIDED flies the last
+/// velocity target before zeroing it and hovering (`ArduCopter/mode_guided.cpp`,
+/// `velaccel_control_run`, `get_timeout_ms`).
+const ARDUPILOT_PARAMS: &[ParamRule] = &[
+    ParamRule {
+        name: "SYSID_MYGCS",
+        unsafe_because: |v, cfg| {
+            (v.round() as i64 != i64::from(cfg.system_id)).then(|| {
+                format!(
+                    "SYSID_MYGCS = {v} but ehc sends as system {id}: ArduPilot's GCS failsafe counts only SYSID_MYGCS's heartbeats and never sees ehc stop; set SYSID_MYGCS = {id}",
+                    id = cfg.system_id
+                )
+            })
+        },
+    },
+    ParamRule {
+        name: "FS_GCS_ENABLE",
+        unsafe_because: |v, _| {
+            (v.round() == 0.0).then(|| {
+                "FS_GCS_ENABLE = 0: no GCS failsafe, so a dead ehc leaves the vehicle hovering in GUIDED; set FS_GCS_ENABLE = 1 (RTL)".to_string()
+            })
+        },
+    },
+    ParamRule {
+        name: "GUID_TIMEOUT",
+        unsafe_because: |v, _| {
+            (v > MAX_SAFE_SETPOINT_TIMEOUT_S).then(|| {
+                format!(
+                    "GUID_TIMEOUT = {v} s: after ehc's stream stops, GUIDED flies the last velocity that long before it hovers; set it to at most {MAX_SAFE_SETPOINT_TIMEOUT_S} s"
+                )
+            })
+        },
+    },
+];
+
+/// PX4: `COM_OF_LOSS_T` is how long OFFBOARD waits for a setpoint before its offboard-loss
+/// action `COM_OBL_RC_ACT` (PX4 docs, "Offboard Mode"; parameter reference: 0 Position,
+/// 1 Altitude, 2 Manual, 3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm).
+const PX4_PARAMS: &[ParamRule] = &[
+    ParamRule {
+        name: "COM_OF_LOSS_T",
+        unsafe_because: |v, _| {
+            (v > MAX_SAFE_SETPOINT_TIMEOUT_S).then(|| {
+                format!(
+                    "COM_OF_LOSS_T = {v} s: OFFBOARD flies the last setpoint that long after ehc's stream stops; set it to at most {MAX_SAFE_SETPOINT_TIMEOUT_S} s"
+                )
+            })
+        },
+    },
+    ParamRule {
+        name: "COM_OBL_RC_ACT",
+        unsafe_because: |v, _| match v.round() as i64 {
+            0 | 3 | 4 | 5 => None,
+            1 | 2 => Some(format!(
+                "COM_OBL_RC_ACT = {v}: the offboard-loss action is a manual mode, which needs a pilot on the sticks; set 5 (Hold), 3 (Return) or 4 (Land)"
+            )),
+            _ => Some(format!(
+                "COM_OBL_RC_ACT = {v}: the offboard-loss action terminates or disarms in flight; set 5 (Hold), 3 (Return) or 4 (Land)"
+            )),
+        },
+    },
+];
+
+/// A setpoint timeout longer than this flies a stale command too far, seconds (at 10 m/s, 10 m).
+pub const MAX_SAFE_SETPOINT_TIMEOUT_S: f32 = 1.0;
+
+/// Unanswered PARAM_REQUEST_READs are resent after this long, seconds…
+const PARAM_RESEND_S: f64 = 2.0;
+
+/// …up to this many sends, then reported.
+const PARAM_SENDS: u32 = 3;
+
 /// Counters of what the link did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct LinkCounters {
@@ -287,6 +459,8 @@ pub struct LinkCounters {
     pub heartbeats_received: u64,
     /// Setpoints sent.
     pub setpoints_sent: u64,
+    /// Setpoints held back during an ArduPilot takeoff.
+    pub setpoints_withheld: u64,
     /// COMMAND_LONGs sent, resends included.
     pub commands_sent: u64,
     /// Commands acknowledged as accepted.
@@ -322,6 +496,12 @@ pub struct AutopilotLink {
     gimbal_goal_deg: Option<f32>,
     gimbal: GimbalControl,
     next_gimbal_s: f64,
+    /// The failsafe parameters asked for, with their values once read.
+    params: Vec<(&'static ParamRule, Option<f32>)>,
+    /// When they were last asked for, and how many times.
+    params_asked: Option<(f64, u32)>,
+    /// What the vehicle state lacked when last said (None: not said yet).
+    missing_said: Option<Vec<String>>,
 }
 
 fn mav_result_name(r: MavResult) -> String {
@@ -354,6 +534,9 @@ impl AutopilotLink {
             gimbal_goal_deg: None,
             gimbal: GimbalControl::Idle,
             next_gimbal_s: now_s,
+            params: Vec::new(),
+            params_asked: None,
+            missing_said: None,
         }
     }
 
@@ -399,15 +582,122 @@ impl AutopilotLink {
         std::mem::take(&mut self.events)
     }
 
-    /// The telemetry, if position or attitude changed since the last call and both are known.
+    /// The telemetry, if position or attitude changed since the last call and the vehicle
+    /// state is complete ([`Telemetry::missing`]). Whenever what is missing changes, an event
+    /// says so: `fc_state_incomplete` naming each missing piece, `fc_state_complete` once
+    /// nothing is.
     pub fn take_telemetry(&mut self) -> Option<Telemetry> {
-        let t = &self.telemetry;
-        (std::mem::take(&mut self.telemetry_fresh) && t.has_position && t.has_attitude).then_some(*t)
+        if !std::mem::take(&mut self.telemetry_fresh) {
+            return None;
+        }
+        let missing = self.telemetry.missing();
+        if self.missing_said.as_ref() != Some(&missing) {
+            if missing.is_empty() {
+                self.event(
+                    "fc_state_complete",
+                    "vehicle state complete: position, attitude and battery are published".into(),
+                );
+            } else {
+                self.warn_event(
+                    "fc_state_incomplete",
+                    format!(
+                        "vehicle state withheld (no dispatch, no arming) until it has {}",
+                        missing.join(", ")
+                    ),
+                );
+            }
+            self.missing_said = Some(missing.clone());
+        }
+        missing.is_empty().then_some(self.telemetry)
     }
 
     fn event(&mut self, kind: &'static str, reason: String) {
         log::info!(target: "ehc_mavlink", "{kind}: {reason}");
         self.events.push(LinkEvent { kind, reason });
+    }
+
+    fn warn_event(&mut self, kind: &'static str, reason: String) {
+        log::warn!(target: "ehc_mavlink", "{kind}: {reason}");
+        self.events.push(LinkEvent { kind, reason });
+    }
+
+    /// A PARAM_VALUE: one of the failsafe parameters asked for at start, judged.
+    fn on_param_value(&mut self, p: &PARAM_VALUE_DATA) {
+        let name = String::from_utf8_lossy(&p.param_id[..]).trim_end_matches('\0').to_string();
+        let Some(slot) = self.params.iter_mut().find(|(rule, _)| rule.name == name) else { return };
+        if slot.1.is_some() {
+            return;
+        }
+        // PX4 sends integer parameters bytewise in the float (MAV_PROTOCOL_CAPABILITY_PARAM_
+        // ENCODE_BYTEWISE); ArduPilot casts them (PARAM_ENCODE_C_CAST).
+        let integer = matches!(
+            p.param_type,
+            MavParamType::MAV_PARAM_TYPE_INT32
+                | MavParamType::MAV_PARAM_TYPE_UINT32
+                | MavParamType::MAV_PARAM_TYPE_INT16
+                | MavParamType::MAV_PARAM_TYPE_UINT16
+                | MavParamType::MAV_PARAM_TYPE_INT8
+                | MavParamType::MAV_PARAM_TYPE_UINT8
+        );
+        let value = if integer && self.firmware == Some(Firmware::Px4) {
+            p.param_value.to_bits() as i32 as f32
+        } else {
+            p.param_value
+        };
+        slot.1 = Some(value);
+        let rule = slot.0;
+        match (rule.unsafe_because)(value, &self.cfg) {
+            Some(why) => self.warn_event("fc_param_unsafe", why),
+            None => log::info!(target: "ehc_mavlink", "{} = {value}: safe", rule.name),
+        }
+        if self.params.iter().all(|(_, v)| v.is_some()) {
+            let all: Vec<String> =
+                self.params.iter().map(|(r, v)| format!("{} = {}", r.name, v.unwrap_or(f32::NAN))).collect();
+            self.event("fc_params_read", format!("failsafe parameters: {}", all.join(", ")));
+        }
+    }
+
+    /// PARAM_REQUEST_READ for the failsafe parameters not read yet: once the firmware is
+    /// known, again every [`PARAM_RESEND_S`] up to [`PARAM_SENDS`] times, then the unanswered
+    /// ones are reported.
+    fn ask_params(&mut self, now_s: f64, sys: u8, comp: u8, out: &mut Vec<MavMessage>) {
+        let Some(fw) = self.firmware else { return };
+        if self.params_asked.is_none() {
+            let rules = match fw {
+                Firmware::Ardupilot => ARDUPILOT_PARAMS,
+                Firmware::Px4 => PX4_PARAMS,
+            };
+            self.params = rules.iter().map(|r| (r, None)).collect();
+        }
+        let sends = match self.params_asked {
+            None => 0,
+            Some((at, n)) if n < PARAM_SENDS && now_s - at >= PARAM_RESEND_S => n,
+            Some((at, n)) if n == PARAM_SENDS && now_s - at >= PARAM_RESEND_S => {
+                self.params_asked = Some((at, n + 1));
+                let unanswered: Vec<&str> =
+                    self.params.iter().filter(|(_, v)| v.is_none()).map(|(r, _)| r.name).collect();
+                if !unanswered.is_empty() {
+                    self.warn_event(
+                        "fc_param_unsafe",
+                        format!(
+                            "failsafe parameters unanswered after {PARAM_SENDS} requests: {} (check them by hand, docs/jetson.md)",
+                            unanswered.join(", ")
+                        ),
+                    );
+                }
+                return;
+            }
+            Some(_) => return,
+        };
+        self.params_asked = Some((now_s, sends + 1));
+        for (rule, _) in self.params.iter().filter(|(_, v)| v.is_none()) {
+            out.push(MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+                param_index: -1,
+                target_system: sys,
+                target_component: comp,
+                param_id: rule.name.into(),
+            }));
+        }
     }
 
     /// A message from the link.
@@ -459,6 +749,7 @@ impl AutopilotLink {
                 }
                 if s.battery_remaining >= 0 {
                     b.remaining = f32::from(s.battery_remaining) * 0.01;
+                    self.telemetry.battery_known = true;
                 }
             }
             MavMessage::BATTERY_STATUS(s) if s.id == 0 => {
@@ -475,9 +766,15 @@ impl AutopilotLink {
                 }
                 if s.battery_remaining >= 0 {
                     b.remaining = f32::from(s.battery_remaining) * 0.01;
+                    self.telemetry.battery_known = true;
                 }
             }
             MavMessage::EXTENDED_SYS_STATE(s) => self.telemetry.landed_state = Some(s.landed_state),
+            MavMessage::GPS_RAW_INT(g) => self.telemetry.gps_fix = Some(g.fix_type),
+            MavMessage::HOME_POSITION(_) | MavMessage::GPS_GLOBAL_ORIGIN(_) => {
+                self.telemetry.origin_known = true
+            }
+            MavMessage::PARAM_VALUE(p) => self.on_param_value(p),
             MavMessage::COMMAND_ACK(ack) => self.on_ack(now_s, ack),
             _ => {}
         }
@@ -512,6 +809,8 @@ impl AutopilotLink {
                 (SYS_STATUS_DATA::ID, 1e6),
                 (BATTERY_STATUS_DATA::ID, 1e6),
                 (EXTENDED_SYS_STATE_DATA::ID, 1e6),
+                (GPS_RAW_INT_DATA::ID, 1e6),
+                (HOME_POSITION_DATA::ID, 1e6),
             ] {
                 self.queue.push_back(PendingCommand {
                     command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
@@ -636,7 +935,13 @@ impl AutopilotLink {
                 let p = self.takeoff_params(self.cfg.takeoff_altitude_m);
                 self.push_front(MavCmd::MAV_CMD_NAV_TAKEOFF, p, Purpose::Sequence);
             }
-            (Ok(()), ArmingStep::Arm | ArmingStep::Takeoff, _) => {
+            (Ok(()), ArmingStep::Takeoff, _) => {
+                self.arming = ArmingStep::Climbing {
+                    until_s: now_s + self.cfg.takeoff_timeout_s,
+                    heartbeats_before: self.counters.heartbeats_received,
+                };
+            }
+            (Ok(()), ArmingStep::Arm, _) => {
                 self.arming = ArmingStep::Confirm { until_s: now_s + self.cfg.arm_retry_after_s };
             }
             _ => {}
@@ -727,8 +1032,16 @@ impl AutopilotLink {
         }
         let Some((target_sys, target_comp)) = self.target else { return out };
         // Setpoint stream.
+        self.ask_params(now_s, target_sys, target_comp, &mut out);
         let live = self.setpoint_live(now_s);
         match live {
+            Some(_) if self.arming.holds_setpoints() => {
+                if now_s >= self.next_setpoint_s {
+                    self.next_setpoint_s =
+                        advance(self.next_setpoint_s, 1.0 / self.cfg.setpoint_rate_hz, now_s);
+                    self.counters.setpoints_withheld += 1;
+                }
+            }
             Some(cmd) => {
                 if self.stream_since_s.is_none() {
                     self.stream_since_s = Some(now_s);
@@ -806,7 +1119,7 @@ impl AutopilotLink {
         let landed_disarmed = !self.telemetry.armed && self.telemetry.landed(self.cfg.landed_height_m);
         match self.arming {
             ArmingStep::Idle
-                if wants_climb && landed_disarmed && self.link_up && self.telemetry.has_position =>
+                if wants_climb && landed_disarmed && self.link_up && self.telemetry.missing().is_empty() =>
             {
                 match fw {
                     Firmware::Px4 => {
@@ -833,9 +1146,42 @@ impl AutopilotLink {
                     );
                 }
             }
+            ArmingStep::Climbing { until_s, heartbeats_before } => {
+                let t = self.telemetry;
+                let height_m = AIRBORNE_SHARE_OF_TAKEOFF * self.cfg.takeoff_altitude_m;
+                if t.armed && t.airborne(height_m) {
+                    self.arming = ArmingStep::Idle;
+                    self.event(
+                        "fc_airborne",
+                        format!(
+                            "takeoff done at {:.1} m above home: the setpoint stream resumes",
+                            t.relative_alt_m
+                        ),
+                    );
+                } else if self.counters.heartbeats_received > heartbeats_before && !t.armed {
+                    self.takeoff_failed(format!(
+                        "the vehicle disarmed during the takeoff, {:.1} m above home",
+                        t.relative_alt_m
+                    ));
+                } else if now_s >= until_s {
+                    self.takeoff_failed(format!(
+                        "not airborne {:.0} s after the takeoff was accepted ({:.1} m above home, landed state {:?})",
+                        self.cfg.takeoff_timeout_s, t.relative_alt_m, t.landed_state
+                    ));
+                }
+            }
+            ArmingStep::TakeoffFailed if !wants_climb => self.arming = ArmingStep::Idle,
             ArmingStep::Backoff { until_s } if now_s >= until_s => self.arming = ArmingStep::Idle,
             _ => {}
         }
+    }
+
+    fn takeoff_failed(&mut self, why: String) {
+        self.arming = ArmingStep::TakeoffFailed;
+        self.warn_event(
+            "fc_takeoff_failed",
+            format!("{why}: takeoff abandoned, not retried while the climb is still asked"),
+        );
     }
 
     fn start_mode_change(&mut self, fw: Firmware) {
@@ -946,8 +1292,39 @@ mod tests {
         MavlinkConfig { telemetry_rate_hz: 0.0, ..Default::default() }
     }
 
-    /// A minimal autopilot: heartbeats at 1 Hz, a position on the pad, and `answer` for each
-    /// COMMAND_LONG (None: no ACK). Runs `link` from `t0` to `t1` in 10 ms ticks.
+    /// The rest of a complete vehicle state: a 3-D fix, a home, the battery.
+    fn fix_home_battery(link: &mut AutopilotLink, t: f64) {
+        link.on_message(
+            t,
+            &AP,
+            &MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+                fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
+                ..Default::default()
+            }),
+        );
+        link.on_message(t, &AP, &MavMessage::HOME_POSITION(HOME_POSITION_DATA::default()));
+        link.on_message(t, &AP, &MavMessage::ATTITUDE(ATTITUDE_DATA::default()));
+        link.on_message(
+            t,
+            &AP,
+            &MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+                voltage_battery: 24_000,
+                battery_remaining: 80,
+                ..Default::default()
+            }),
+        );
+    }
+
+    fn landed_state(state: MavLandedState) -> MavMessage {
+        MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+            vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+            landed_state: state,
+        })
+    }
+
+    /// A minimal autopilot: heartbeats at 1 Hz, a position on the pad, a complete state, and
+    /// `answer` for each COMMAND_LONG (None: no ACK). Runs `link` from `t0` to `t1` in 10 ms
+    /// ticks.
     fn fly(
         link: &mut AutopilotLink,
         t0: f64,
@@ -956,16 +1333,38 @@ mod tests {
         setpoint: Option<VelocityCommand>,
         answer: &mut dyn FnMut(&COMMAND_LONG_DATA) -> Option<MavResult>,
     ) -> Vec<(f64, MavMessage)> {
+        fly_vehicle(link, t0, t1, autopilot, setpoint, answer, Some(1.0))
+    }
+
+    /// [`fly`], with EXTENDED_SYS_STATE at each heartbeat: TAKEOFF from an accepted
+    /// NAV_TAKEOFF, IN_AIR from `lifts_off_after_s` after it (None: never).
+    fn fly_vehicle(
+        link: &mut AutopilotLink,
+        t0: f64,
+        t1: f64,
+        autopilot: MavAutopilot,
+        setpoint: Option<VelocityCommand>,
+        answer: &mut dyn FnMut(&COMMAND_LONG_DATA) -> Option<MavResult>,
+        lifts_off_after_s: Option<f64>,
+    ) -> Vec<(f64, MavMessage)> {
         let mut sent = Vec::new();
         let mut t = t0;
         let mut next_hb = t0;
         let mut armed = false;
         let mut mode = 0;
+        let mut takeoff_at: Option<f64> = None;
         while t < t1 {
             if t >= next_hb {
                 next_hb += 1.0;
                 link.on_message(t, &AP, &heartbeat(autopilot, armed, mode));
                 link.on_message(t, &AP, &on_pad());
+                fix_home_battery(link, t);
+                let state = match (takeoff_at, lifts_off_after_s) {
+                    (Some(at), Some(after)) if t - at >= after => MavLandedState::MAV_LANDED_STATE_IN_AIR,
+                    (Some(_), _) => MavLandedState::MAV_LANDED_STATE_TAKEOFF,
+                    (None, _) => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+                };
+                link.on_message(t, &AP, &landed_state(state));
             }
             if let Some(sp) = setpoint {
                 link.set_setpoint(t, sp);
@@ -978,6 +1377,7 @@ mod tests {
                         match c.command {
                             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => armed = c.param1 == 1.0,
                             MavCmd::MAV_CMD_DO_SET_MODE => mode = c.param2 as u32,
+                            MavCmd::MAV_CMD_NAV_TAKEOFF => takeoff_at = Some(t),
                             _ => {}
                         }
                     }
@@ -1074,12 +1474,16 @@ mod tests {
         assert!(ev[0].reason.contains("PX4"), "{ev:?}");
         assert_eq!(link.firmware(), Some(Firmware::Px4));
         // Silence: the last heartbeat was at t = 4 s; lost once 3 s have passed, not before.
+        // (The failsafe parameters this autopilot never answered are reported meanwhile.)
+        let link_events = |link: &mut AutopilotLink| -> Vec<LinkEvent> {
+            link.take_events().into_iter().filter(|e| !e.kind.starts_with("fc_param")).collect()
+        };
         for t in [5.0, 6.0, 6.99] {
             link.poll(t);
         }
-        assert!(link.take_events().is_empty() && link.link_up());
+        assert!(link_events(&mut link).is_empty() && link.link_up());
         link.poll(7.02);
-        let ev = link.take_events();
+        let ev = link_events(&mut link);
         assert_eq!(ev.len(), 1);
         assert_eq!(ev[0].kind, "fc_link_lost");
         assert!(ev[0].reason.contains("3.0 s"), "{ev:?}");
@@ -1107,12 +1511,24 @@ mod tests {
         assert_eq!(cmds[1].param1, 1.0);
         assert_eq!(cmds[2].param7, 5.0, "takeoff altitude above home");
         assert!(cmds.iter().all(|c| (c.target_system, c.target_component, c.confirmation) == (1, 1, 0)));
-        // Setpoints streamed throughout at 20 Hz.
+        // Setpoints streamed at 20 Hz, but none from the takeoff command until EXTENDED_SYS_STATE
+        // said IN_AIR (the fake vehicle: at the first heartbeat 1 s or more after the takeoff,
+        // t = 2 s).
+        let takeoff_t = out
+            .iter()
+            .find(
+                |(_, m)| matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_NAV_TAKEOFF),
+            )
+            .unwrap()
+            .0;
         let sp: Vec<f64> = out
             .iter()
             .filter_map(|(t, m)| matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)).then_some(*t))
             .collect();
-        assert!((58..=61).contains(&sp.len()), "{} setpoints in 3 s", sp.len());
+        assert!(!sp.iter().any(|t| (takeoff_t..2.0).contains(t)), "a setpoint during the takeoff: {sp:?}");
+        let before = sp.iter().filter(|t| **t < takeoff_t).count();
+        let after = sp.iter().filter(|t| **t >= 2.0).count();
+        assert!(before >= 1 && (19..=21).contains(&after), "{before} before the takeoff, {after} after 2 s");
         let MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) =
             &out.iter().find(|(_, m)| matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_))).unwrap().1
         else {
@@ -1121,8 +1537,115 @@ mod tests {
         assert_eq!(s.type_mask.bits(), 1479);
         assert_eq!(s.vz, -1.0, "climb is negative down");
         let kinds: Vec<&str> = link.take_events().iter().map(|e| e.kind).collect();
-        assert!(kinds.contains(&"fc_armed"), "{kinds:?}");
-        assert_eq!(link.arming(), ArmingStep::Idle, "armed: sequence done");
+        assert!(kinds.contains(&"fc_armed") && kinds.contains(&"fc_airborne"), "{kinds:?}");
+        assert_eq!(link.arming(), ArmingStep::Idle, "airborne: sequence done");
+        assert!(link.counters().setpoints_withheld > 0);
+    }
+
+    #[test]
+    fn an_ardupilot_takeoff_not_airborne_in_time_fails_once_and_is_not_retried() {
+        let mut link = AutopilotLink::new(MavlinkConfig { takeoff_timeout_s: 2.0, ..cfg() }, 0.0);
+        let out = fly_vehicle(
+            &mut link,
+            0.0,
+            12.0,
+            MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            Some(CLIMB),
+            &mut |_| Some(MavResult::MAV_RESULT_ACCEPTED),
+            None,
+        );
+        let cmds = commands(&out.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>());
+        assert_eq!(cmds.len(), 3, "mode, arm, takeoff, and nothing more: {cmds:?}");
+        let ev = link.take_events();
+        let failed: Vec<&LinkEvent> = ev.iter().filter(|e| e.kind == "fc_takeoff_failed").collect();
+        assert_eq!(failed.len(), 1, "{ev:?}");
+        assert!(failed[0].reason.contains("not airborne 2 s after"), "{failed:?}");
+        assert_eq!(link.arming(), ArmingStep::TakeoffFailed);
+        // Setpoints go on once the takeoff is given up (landed, ArduCopter holds ground idle).
+        assert!(
+            out.iter().any(|(t, m)| *t > 5.0 && matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)))
+        );
+        // The autonomy stops asking: a later climb may try again.
+        link.poll(12.6);
+        assert_eq!(link.arming(), ArmingStep::Idle);
+    }
+
+    #[test]
+    fn the_state_is_withheld_until_complete_and_what_is_missing_is_said() {
+        let mut link = AutopilotLink::new(cfg(), 0.0);
+        link.on_message(0.0, &AP, &heartbeat(MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA, false, 0));
+        // ArduPilot before its EKF origin: 0°, 0°, no fix, no battery.
+        link.on_message(0.1, &AP, &MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA::default()));
+        link.on_message(0.1, &AP, &MavMessage::ATTITUDE(ATTITUDE_DATA::default()));
+        assert!(link.take_telemetry().is_none());
+        let ev = link.take_events();
+        let said = &ev.iter().find(|e| e.kind == "fc_state_incomplete").unwrap().reason;
+        for piece in ["3-D GPS fix", "EKF origin", "0°, 0°", "battery"] {
+            assert!(said.contains(piece), "{said}");
+        }
+        // Said again only when what is missing changes.
+        link.on_message(0.2, &AP, &MavMessage::ATTITUDE(ATTITUDE_DATA::default()));
+        assert!(link.take_telemetry().is_none() && link.take_events().is_empty());
+        // A climb is asked: nothing arms on an incomplete state.
+        link.set_setpoint(0.3, CLIMB);
+        assert!(commands(&link.poll(0.3)).iter().all(|c| c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL));
+        assert_eq!(link.arming(), ArmingStep::Idle);
+        fix_home_battery(&mut link, 0.4);
+        link.on_message(0.4, &AP, &on_pad());
+        let t = link.take_telemetry().expect("complete");
+        assert!((t.battery.remaining - 0.8).abs() < 1e-6 && t.lat_deg > 7.0);
+        assert_eq!(link.take_events()[0].kind, "fc_state_complete");
+    }
+
+    fn param(name: &str, value: f32, param_type: MavParamType) -> MavMessage {
+        MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+            param_value: value,
+            param_count: 3,
+            param_index: 0,
+            param_id: name.into(),
+            param_type,
+        })
+    }
+
+    #[test]
+    fn failsafe_parameters_are_asked_for_and_judged() {
+        let mut link = AutopilotLink::new(cfg(), 0.0);
+        link.on_message(0.0, &AP, &heartbeat(MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA, false, 0));
+        let asked: Vec<String> = link
+            .poll(0.0)
+            .iter()
+            .filter_map(|m| match m {
+                MavMessage::PARAM_REQUEST_READ(p) => Some(p.param_id.to_str().unwrap().to_string()),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(asked, ["SYSID_MYGCS", "FS_GCS_ENABLE", "GUID_TIMEOUT"]);
+        // ArduPilot casts integers to the float.
+        link.on_message(0.1, &AP, &param("SYSID_MYGCS", 255.0, MavParamType::MAV_PARAM_TYPE_INT16));
+        link.on_message(0.1, &AP, &param("FS_GCS_ENABLE", 1.0, MavParamType::MAV_PARAM_TYPE_INT8));
+        // Unanswered: asked again after 2 s.
+        let again = link.poll(2.1).iter().filter(|m| matches!(m, MavMessage::PARAM_REQUEST_READ(_))).count();
+        assert_eq!(again, 1);
+        link.on_message(2.2, &AP, &param("GUID_TIMEOUT", 0.5, MavParamType::MAV_PARAM_TYPE_REAL32));
+        let ev = link.take_events();
+        let unsafe_: Vec<&str> =
+            ev.iter().filter(|e| e.kind == "fc_param_unsafe").map(|e| e.reason.as_str()).collect();
+        assert!(unsafe_.len() == 1 && unsafe_[0].contains("SYSID_MYGCS = 255"), "{ev:?}");
+        assert!(ev.iter().any(|e| e.kind == "fc_params_read"));
+        // PX4 sends integers bytewise.
+        let mut px4 = AutopilotLink::new(cfg(), 0.0);
+        px4.on_message(0.0, &AP, &heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4, false, 0));
+        px4.poll(0.0);
+        px4.on_message(
+            0.1,
+            &AP,
+            &param("COM_OBL_RC_ACT", f32::from_bits(7), MavParamType::MAV_PARAM_TYPE_INT32),
+        );
+        let ev = px4.take_events();
+        assert!(
+            ev.iter().any(|e| e.kind == "fc_param_unsafe" && e.reason.contains("COM_OBL_RC_ACT = 7")),
+            "{ev:?}"
+        );
     }
 
     #[test]
@@ -1214,7 +1737,7 @@ mod tests {
             &gimbal,
             &MavMessage::ATTITUDE(ATTITUDE_DATA { yaw: 1.0, ..Default::default() }),
         );
-        assert!(!link.telemetry().has_attitude);
+        assert_eq!(link.telemetry().attitude_rpy_rad, [0.0; 3], "the gimbal's yaw is not the vehicle's");
         link.on_message(2.0, &AP, &MavMessage::ATTITUDE(ATTITUDE_DATA { yaw: 1.0, ..Default::default() }));
         assert_eq!(link.telemetry().attitude_rpy_rad, [0.0, 0.0, 1.0]);
         assert!(link.take_telemetry().is_some());

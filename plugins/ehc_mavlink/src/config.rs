@@ -54,6 +54,9 @@ pub struct MavlinkConfig {
     pub arm_retry_after_s: f64,
     /// Height of the takeoff command (ArduPilot GUIDED, or a takeoff request), metres above home.
     pub takeoff_altitude_m: f32,
+    /// ArduPilot: a takeoff not airborne this long after MAV_CMD_NAV_TAKEOFF was accepted has
+    /// failed, seconds.
+    pub takeoff_timeout_s: f64,
     /// Rate requested for GLOBAL_POSITION_INT and ATTITUDE (MAV_CMD_SET_MESSAGE_INTERVAL),
     /// Hz; 0 leaves the autopilot's own rates.
     pub telemetry_rate_hz: f64,
@@ -78,6 +81,7 @@ impl Default for MavlinkConfig {
             command_retries: 3,
             arm_retry_after_s: 5.0,
             takeoff_altitude_m: 5.0,
+            takeoff_timeout_s: 15.0,
             telemetry_rate_hz: 10.0,
             landed_height_m: 0.3,
         }
@@ -182,6 +186,7 @@ impl Validate for MavlinkConfig {
         v.range("command_retries", self.command_retries.into(), 0.0, 20.0);
         v.range("arm_retry_after_s", self.arm_retry_after_s, 0.1, 600.0);
         v.range("takeoff_altitude_m", self.takeoff_altitude_m.into(), 1.0, 120.0);
+        v.range("takeoff_timeout_s", self.takeoff_timeout_s, 1.0, 120.0);
         v.range("telemetry_rate_hz", self.telemetry_rate_hz, 0.0, 100.0);
         v.range("landed_height_m", self.landed_height_m.into(), 0.0, 5.0);
     }

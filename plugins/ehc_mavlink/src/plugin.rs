@@ -375,6 +375,7 @@ fn send_to_link(
 mod tests {
     use super::*;
     use crate::frames::attitude_enu_from_ned_euler;
+    use mavlink::dialects::common::GpsFixType;
 
     #[test]
     fn telemetry_becomes_the_simulators_vehicle_state() {
@@ -395,6 +396,9 @@ mod tests {
             has_position: true,
             has_attitude: true,
             gimbal_pitch_deg: None,
+            gps_fix: Some(GpsFixType::GPS_FIX_TYPE_3D_FIX),
+            origin_known: true,
+            battery_known: true,
         };
         let vs = vehicle_state(&t, &frame, 4.0, 0.3);
         // By hand: the meridian radius at 7.957° is M = a(1−e²)/(1−e² sin²φ)^1.5 = 6 336 657 m,

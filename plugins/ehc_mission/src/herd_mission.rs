@@ -49,7 +49,10 @@
 //!   setpoint stream stops and the sound and camera go off); `ArmingFailed`, `CommandRejected`,
 //!   `CommandTimeout` or `ModeRefused` while still on the ground in Takeoff count as failed
 //!   arming attempts, and after `arming_attempts` of them the sortie is aborted → Idle
-//!   (`takeoff_aborted`, the autopilot's reasons in the event).
+//!   (`takeoff_aborted`, the autopilot's reasons in the event); `TakeoffFailed` (an accepted
+//!   takeoff that never left the ground) aborts it at once (`takeoff_failed`).
+//! * A transition applies once: a step that finds one still pending (two fixed steps in one
+//!   frame) does nothing until it has applied.
 use bevy::prelude::*;
 use ehc_core::prelude::*;
 use ehc_pid::{ServoCommand, ServoGoal, ServoSystems, ServoTarget};
@@ -430,16 +433,18 @@ fn advance(
     mut servo_target: ResMut<ServoTarget>,
     step: Res<ControlStep>,
     mut events: MessageWriter<MissionEvent>,
+    mut deferred_fc: Local<Vec<FlightControllerEvent>>,
 ) {
     let c = &config.mission;
     let h = &c.herd;
     let f = &c.failsafe;
     let now = step.elapsed_s();
-    let dt = step.dt_s as f32;
     let sortie = &mut *sortie;
     if let Some(v) = vehicle.read().last() {
+        // The current filter's time constant (2 s) in the states' own seconds, whatever their rate.
+        let since = sortie.vehicle.map_or(0.0, |p| (v.stamp_s - p.stamp_s).max(0.0) as f32);
         sortie.vehicle = Some(*v);
-        let a = dt / (2.0 + dt);
+        let a = since / (2.0 + since);
         sortie.current_a += (v.battery.current_a - sortie.current_a) * a;
     }
     update_tags(sortie, &mut reports, h.velocity_filter_s);
@@ -452,7 +457,7 @@ fn advance(
     {
         sortie.pending_dispatch = Some(r);
     }
-    let fc: Vec<FlightControllerEvent> = fc_events.read().cloned().collect();
+    let fc: Vec<FlightControllerEvent> = deferred_fc.drain(..).chain(fc_events.read().cloned()).collect();
     for e in &fc {
         match e.kind {
             FlightControllerEventKind::LinkLost => sortie.fc_link_down = true,
@@ -463,6 +468,12 @@ fn advance(
         }
     }
     let Some(vs) = sortie.vehicle else { return };
+    // A transition decided by an earlier step of this frame applies between frames: until then
+    // the state's logic must not run again (it would decide, log and count it twice).
+    if !matches!(*next, NextState::Unchanged) {
+        *deferred_fc = fc;
+        return;
+    }
     let s = *state.get();
     if sortie.default_pitch_deg.is_none() {
         sortie.default_pitch_deg = camera.as_ref().map(|c| c.gimbal_pitch_deg);
@@ -512,6 +523,14 @@ fn advance(
             "fc_mode_lost",
             format!("{}: the flight controller flies; the mission stops commanding", e.reason),
         );
+    }
+    // A takeoff that never left the ground (or disarmed): the backend does not retry it.
+    if let Some(e) = fc.iter().find(|e| e.kind == FlightControllerEventKind::TakeoffFailed)
+        && s == MissionState::Takeoff
+    {
+        sortie.failsafes.push("takeoff_failed".into());
+        sortie.aborted += 1;
+        t.go(sortie, MissionState::Idle, "takeoff_failed", format!("{}: sortie aborted", e.reason));
     }
     // Arming refused on the pad: a few tries (the backend retries the sequence), then give up.
     if s == MissionState::Takeoff && vs.landed && !vs.armed {

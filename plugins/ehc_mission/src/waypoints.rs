@@ -2,7 +2,8 @@
 //! optionally land.
 //!
 //! Guidance is [`crate::guidance::fly_to`]. A waypoint is reached when the drone is within the acceptance radius
-//! (horizontal and vertical) and nearly stopped.
+//! (horizontal and vertical) and nearly stopped. Holds are timed by the vehicle states' stamps,
+//! so a hold lasts its seconds whatever rate the flight controller's telemetry comes at.
 use bevy::prelude::*;
 use ehc_core::config::{Validate, Validator};
 use ehc_core::prelude::*;
@@ -129,6 +130,8 @@ pub struct ScriptedMission {
     pub current: usize,
     /// Seconds held at the current waypoint so far, once reached.
     pub held_s: Option<f32>,
+    /// When the current waypoint was reached (its vehicle state's stamp), seconds.
+    pub reached_at_s: Option<f64>,
     /// All waypoints done.
     pub complete: bool,
 }
@@ -192,9 +195,10 @@ fn advance_waypoints(
             && d.z.abs() < c.acceptance_radius_m
             && state.velocity_m_s.length() < c.arrival_speed_m_s
     };
-    let dt = step.dt_s as f32;
-    match (&mut mission.held_s, arrived) {
+    // Held time is the vehicle state's own clock, whatever rate its telemetry comes at.
+    match (mission.reached_at_s, arrived) {
         (None, true) => {
+            mission.reached_at_s = Some(state.stamp_s);
             mission.held_s = Some(0.0);
             let kind = if wp.land { "landed" } else { "waypoint_reached" };
             events.write(MissionEvent {
@@ -203,12 +207,20 @@ fn advance_waypoints(
                 reason: format!("waypoint {} at {:?} reached", mission.current, wp.position_m),
             });
         }
-        (Some(held), _) => *held += dt,
+        (Some(at), _) => mission.held_s = Some((state.stamp_s - at) as f32),
         (None, false) => {}
     }
-    if mission.held_s.is_some_and(|h| h >= wp.hold_s) {
+    if let Some(held) = mission.held_s.filter(|h| *h >= wp.hold_s) {
+        if wp.hold_s > 0.0 {
+            events.write(MissionEvent {
+                stamp_s: step.elapsed_s(),
+                kind: "hold_done".into(),
+                reason: format!("waypoint {} held {held:.1} s", mission.current),
+            });
+        }
         mission.current += 1;
         mission.held_s = None;
+        mission.reached_at_s = None;
     }
 }
 
@@ -237,6 +249,57 @@ fn command_waypoint(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A flight controller whose telemetry comes at 10 Hz (ArduPilot's default stream rate) while
+    /// the mission steps at 30 Hz: a 3 s hold lasts 3 s, not three times as long.
+    #[test]
+    fn a_hold_lasts_its_seconds_at_any_telemetry_rate() {
+        let mut config = MissionConfig::default();
+        config.waypoints = vec![
+            Waypoint { position_m: [0.0, 0.0, 10.0], hold_s: 3.0, bee_sound: false, land: false },
+            Waypoint { position_m: [0.0, 0.0, 10.0], hold_s: 0.0, bee_sound: false, land: false },
+        ];
+        let mut app = App::new();
+        app.add_plugins((MinimalPlugins, EhcCorePlugin::simulated(30.0, 1)))
+            .add_plugins(ScriptedMissionPlugin(config));
+        #[derive(Resource, Default)]
+        struct Seen(Vec<(f64, String)>);
+        app.init_resource::<Seen>();
+        app.add_systems(
+            FixedUpdate,
+            (|step: Res<ControlStep>, mut out: MessageWriter<VehicleState>| {
+                // Every third step: 10 Hz.
+                if step.index % 3 == 0 {
+                    out.write(VehicleState {
+                        stamp_s: step.elapsed_s(),
+                        position_m: Vec3::new(0.0, 0.0, 10.0),
+                        velocity_m_s: Vec3::ZERO,
+                        attitude: Quat::IDENTITY,
+                        heading_rad: 0.0,
+                        battery: Default::default(),
+                        armed: true,
+                        landed: false,
+                    });
+                }
+            })
+            .in_set(EhcPhase::Sense),
+        );
+        app.add_systems(
+            FixedUpdate,
+            (|mut ev: MessageReader<MissionEvent>, mut seen: ResMut<Seen>| {
+                seen.0.extend(ev.read().map(|e| (e.stamp_s, e.kind.clone())));
+            })
+            .in_set(EhcPhase::Act),
+        );
+        for _ in 0..30 * 12 {
+            app.update();
+        }
+        let seen = &app.world().resource::<Seen>().0;
+        let at = |k: &str| seen.iter().find(|e| e.1 == k).unwrap_or_else(|| panic!("no {k} in {seen:?}")).0;
+        let held = at("hold_done") - at("waypoint_reached");
+        assert!((held - 3.0).abs() <= 0.11, "a 3 s hold lasted {held:.2} s");
+        assert_eq!(seen.iter().filter(|e| e.1 == "waypoint_reached").count(), 2, "{seen:?}");
+    }
 
     /// A point-mass "vehicle" that flies the commands exactly: the guidance alone must converge.
     #[test]
@@ -303,7 +366,10 @@ mod tests {
             sound_seen |= app.world().resource::<Ideal>().sound;
         }
         let ideal = app.world().resource::<Ideal>();
-        assert_eq!(ideal.reached, vec!["waypoint_reached", "waypoint_reached", "mission_complete"]);
+        assert_eq!(
+            ideal.reached,
+            vec!["waypoint_reached", "hold_done", "waypoint_reached", "hold_done", "mission_complete"]
+        );
         assert!((ideal.p - Vec3::new(300.0, 400.0, 20.0)).length() < 1.0, "{}", ideal.p);
         assert!(sound_seen);
         assert!(!ideal.sound, "sound off once the mission is complete");

@@ -100,6 +100,75 @@ impl Validate for DroneGpsConfig {
     }
 }
 
+/// Whose rules and flight dynamics the simulated autopilot follows: each autopilot's defaults,
+/// from its parameter reference, so phase timings match a flight on that autopilot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SimAutopilot {
+    /// The airframe's limits alone: setpoints flown as steps from the ground, disarmed 2 s after
+    /// landing.
+    #[default]
+    Ideal,
+    /// ArduCopter in GUIDED: its own takeoff to `takeoff_altitude_m` first (the MAVLink backend
+    /// sends NAV_TAKEOFF and no setpoint until airborne) at `WPNAV_SPEED_UP` 2.5 m/s after
+    /// `MOT_SPOOL_TIME` 0.5 s; climb ≤ 2.5 m/s, descent ≤ `WPNAV_SPEED_DN` 1.5 m/s, the velocity
+    /// target changing at ≤ `WPNAV_ACCEL` 2.5 m/s² (horizontal), `WPNAV_ACCEL_Z` 1 m/s²
+    /// (vertical); `DISARM_DELAY` 10 s after landing.
+    Ardupilot,
+    /// PX4 in OFFBOARD: climb ≤ `MPC_Z_VEL_MAX_UP` 3 m/s, descent ≤ `MPC_Z_VEL_MAX_DN` 1.5 m/s,
+    /// the target changing at ≤ `MPC_ACC_HOR` 3 m/s², `MPC_ACC_UP_MAX` 4 m/s²;
+    /// `COM_DISARM_LAND` 2 s after landing.
+    Px4,
+}
+
+/// The flight rules of a [`SimAutopilot`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutopilotDynamics {
+    /// Climb limit, m/s (`None`: the airframe's).
+    pub max_climb_m_s: Option<f32>,
+    /// Descent limit, m/s (`None`: the airframe's).
+    pub max_descent_m_s: Option<f32>,
+    /// How fast the velocity target may change, horizontal and vertical, m/s² (`None`: steps).
+    pub max_target_accel_m_s2: Option<(f32, f32)>,
+    /// Landed with no climb asked this long → disarmed, seconds.
+    pub disarm_after_s: f32,
+    /// Its own takeoff before any setpoint: climb rate (m/s) and spool-up time (s).
+    pub own_takeoff: Option<(f32, f32)>,
+}
+
+impl SimAutopilot {
+    /// The rules (sources on the variants).
+    pub fn dynamics(self) -> AutopilotDynamics {
+        match self {
+            SimAutopilot::Ideal => AutopilotDynamics {
+                max_climb_m_s: None,
+                max_descent_m_s: None,
+                max_target_accel_m_s2: None,
+                disarm_after_s: crate::drone::DISARM_AFTER_S,
+                own_takeoff: None,
+            },
+            SimAutopilot::Ardupilot => AutopilotDynamics {
+                max_climb_m_s: Some(2.5),
+                max_descent_m_s: Some(1.5),
+                max_target_accel_m_s2: Some((2.5, 1.0)),
+                disarm_after_s: 10.0,
+                own_takeoff: Some((2.5, 0.5)),
+            },
+            SimAutopilot::Px4 => AutopilotDynamics {
+                max_climb_m_s: Some(3.0),
+                max_descent_m_s: Some(1.5),
+                max_target_accel_m_s2: Some((3.0, 4.0)),
+                disarm_after_s: 2.0,
+                own_takeoff: None,
+            },
+        }
+    }
+}
+
+fn default_takeoff_altitude_m() -> f32 {
+    5.0
+}
+
 /// `[sim.drone]`: the hexacopter's body and its velocity-setpoint inner loop.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -141,6 +210,13 @@ pub struct DroneConfig {
     pub link_loss_land_after_s: f32,
     /// Home pad start position offset above the ground, metres.
     pub start_height_m: f32,
+    /// Whose rules and dynamics the autopilot follows (`ideal`, `ardupilot`, `px4`).
+    #[serde(default)]
+    pub autopilot: SimAutopilot,
+    /// Height of the autopilot's own takeoff where it has one (ArduPilot), metres: as
+    /// `[mavlink] takeoff_altitude_m`.
+    #[serde(default = "default_takeoff_altitude_m")]
+    pub takeoff_altitude_m: f32,
 }
 
 /// `[sim.battery]`.
@@ -297,6 +373,7 @@ impl Validate for DroneConfig {
         v.range("max_descent_m_s", self.max_descent_m_s.into(), 0.1, 20.0);
         v.range("max_yaw_rate_deg_s", self.max_yaw_rate_deg_s.into(), 1.0, 720.0);
         v.range("velocity_time_constant_s", self.velocity_time_constant_s.into(), 0.05, 10.0);
+        v.range("takeoff_altitude_m", self.takeoff_altitude_m.into(), 1.0, 120.0);
         v.range("velocity_integral_gain", self.velocity_integral_gain.into(), 0.0, 5.0);
         v.range("attitude_time_constant_s", self.attitude_time_constant_s.into(), 0.01, 2.0);
         v.range("yaw_rate_time_constant_s", self.yaw_rate_time_constant_s.into(), 0.01, 5.0);

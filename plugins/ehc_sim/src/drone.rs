@@ -44,6 +44,8 @@ pub struct SimDrone {
     pub arming_refused_at_s: Option<f64>,
     /// The autopilot has left the companion mode (`[sim.faults] fc_mode_lost_at_s`).
     pub mode_lost: bool,
+    /// Since when the autopilot flies its own takeoff (ArduPilot profile), seconds.
+    pub own_takeoff_since: Option<f64>,
 }
 
 /// A refused arming is reported again after this long while a climb is still asked, seconds
@@ -59,7 +61,7 @@ const FAILSAFE_LAND_SPEED_M_S: f32 = 1.0;
 pub struct SimWind(pub Wind);
 
 /// A landed drone with no climb command disarms after this long, seconds (PX4's COM_DISARM_LAND
-/// default is 2 s).
+/// default is 2 s), unless `[sim.drone] autopilot` names another's rule.
 pub const DISARM_AFTER_S: f32 = 2.0;
 
 /// Height of the body's centre above the ground under which it counts as landed, beyond its half
@@ -87,6 +89,7 @@ pub fn spawn_drone(mut commands: Commands, sim: Res<SimConfigRes>, world: Res<Wo
             failsafe: None,
             arming_refused_at_s: None,
             mode_lost: false,
+            own_takeoff_since: None,
         },
         RigidBody::Dynamic,
         Collider::cuboid(hx, hy, hz),
@@ -166,10 +169,21 @@ pub fn fly_drone(
 
     let height = transform.translation.z - sim.0.drone.half_extents_m[2];
     drone.landed = height < LANDED_MARGIN_M && velocity.linear.length() < 0.3;
+    let rules = *drone.inner_loop.dynamics();
+    // The autopilot's own takeoff (ArduPilot): the setpoints wait until it is done.
+    let mut spooling = false;
+    if let (Some(since), Some((rate, spool))) = (drone.own_takeoff_since, rules.own_takeoff) {
+        if !drone.armed || height >= sim.0.drone.takeoff_altitude_m {
+            drone.own_takeoff_since = None;
+        } else {
+            drone.command = VelocityCommand { up_m_s: rate, ..VelocityCommand::HOLD };
+            spooling = now - since < f64::from(spool);
+        }
+    }
     let wants_climb = drone.command.up_m_s > 0.1;
     if drone.landed && !wants_climb {
         drone.landed_idle_s += dt;
-        if drone.landed_idle_s > DISARM_AFTER_S {
+        if drone.landed_idle_s > rules.disarm_after_s {
             drone.armed = false;
         }
     } else {
@@ -184,12 +198,18 @@ pub fn fly_drone(
             );
         }
     } else if wants_climb && drone.landed && !drone.battery.is_empty() {
+        if !drone.armed && rules.own_takeoff.is_some() {
+            drone.own_takeoff_since = Some(now);
+            drone.command =
+                VelocityCommand { up_m_s: rules.own_takeoff.map_or(0.0, |t| t.0), ..VelocityCommand::HOLD };
+            spooling = true;
+        }
         drone.armed = true;
     }
 
     let air_velocity = velocity.linear - wind.0.velocity();
     let drag = -air_velocity * air_velocity.length() * drone.inner_loop.drag_coefficient();
-    let motors_on = drone.armed && !drone.battery.is_empty() && !(drone.landed && !wants_climb);
+    let motors_on = drone.armed && !drone.battery.is_empty() && !(drone.landed && !wants_climb) && !spooling;
     if motors_on {
         let act = drone.inner_loop.step(&drone.command, velocity.linear, transform.rotation, dt);
         drone.thrust_n = act.thrust_n;

@@ -21,7 +21,7 @@
 use bevy::math::{Mat3, Quat, Vec3};
 use ehc_core::messages::VelocityCommand;
 
-use crate::config::DroneConfig;
+use crate::config::{AutopilotDynamics, DroneConfig};
 
 /// The velocity integrator only runs when the error is below this, m/s (see `step`: above the
 /// 1.2 m/s that holding against 8 m/s of wind takes).
@@ -48,8 +48,11 @@ pub struct Actuation {
 #[derive(Debug, Clone)]
 pub struct InnerLoop {
     config: DroneConfig,
+    dynamics: AutopilotDynamics,
     integral: Vec3,
     yaw_rate_enu: f32,
+    /// The velocity target as the autopilot shapes it (its acceleration limit), ENU m/s.
+    target: Option<Vec3>,
 }
 
 /// ENU yaw (counter-clockwise from east) of the body x axis.
@@ -61,13 +64,20 @@ pub fn enu_yaw(attitude: Quat) -> f32 {
 impl InnerLoop {
     /// A loop for the airframe in `config`.
     pub fn new(config: DroneConfig) -> Self {
-        Self { config, integral: Vec3::ZERO, yaw_rate_enu: 0.0 }
+        let dynamics = config.autopilot.dynamics();
+        Self { config, dynamics, integral: Vec3::ZERO, yaw_rate_enu: 0.0, target: None }
     }
 
     /// Forget integrator and filter state (on the ground, or when disarmed).
     pub fn reset(&mut self) {
         self.integral = Vec3::ZERO;
         self.yaw_rate_enu = 0.0;
+        self.target = None;
+    }
+
+    /// The autopilot's rules.
+    pub fn dynamics(&self) -> &AutopilotDynamics {
+        &self.dynamics
     }
 
     /// Maximum thrust, N.
@@ -87,7 +97,9 @@ impl InnerLoop {
         let left = Vec3::new(-yaw.sin(), yaw.cos(), 0.0);
         let horizontal =
             (fwd * cmd.forward_m_s - left * cmd.right_m_s).clamp_length_max(c.max_horizontal_speed_m_s);
-        let up = cmd.up_m_s.clamp(-c.max_descent_m_s, c.max_climb_m_s);
+        let climb = self.dynamics.max_climb_m_s.map_or(c.max_climb_m_s, |m| m.min(c.max_climb_m_s));
+        let descent = self.dynamics.max_descent_m_s.map_or(c.max_descent_m_s, |m| m.min(c.max_descent_m_s));
+        let up = cmd.up_m_s.clamp(-descent, climb);
         horizontal + Vec3::Z * up
     }
 
@@ -95,7 +107,17 @@ impl InnerLoop {
     pub fn step(&mut self, cmd: &VelocityCommand, velocity: Vec3, attitude: Quat, dt_s: f32) -> Actuation {
         let c = &self.config;
         let yaw = enu_yaw(attitude);
-        let error = self.setpoint_enu(cmd, yaw) - velocity;
+        let mut wanted = self.setpoint_enu(cmd, yaw);
+        // The autopilot's own shaping: the target moves toward the setpoint at its acceleration
+        // limits (from the vehicle's velocity when control starts).
+        if let Some((horizontal, vertical)) = self.dynamics.max_target_accel_m_s2 {
+            let from = self.target.unwrap_or(velocity);
+            let step = wanted - from;
+            let h = Vec3::new(step.x, step.y, 0.0).clamp_length_max(horizontal * dt_s);
+            wanted = from + h + Vec3::Z * step.z.clamp(-vertical * dt_s, vertical * dt_s);
+        }
+        self.target = Some(wanted);
+        let error = wanted - velocity;
 
         // PI velocity loop with drag feed-forward (ground velocity: calm-air assumption).
         let tilt_max = c.max_tilt_deg.to_radians();
@@ -176,6 +198,8 @@ pub(crate) mod tests {
             command_timeout_s: 0.5,
             link_loss_land_after_s: 5.0,
             start_height_m: 0.2,
+            autopilot: Default::default(),
+            takeoff_altitude_m: 5.0,
         }
     }
 

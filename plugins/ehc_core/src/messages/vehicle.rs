@@ -111,6 +111,9 @@ pub enum FlightControllerEventKind {
     /// Armed in the companion-controlled mode, it switched to another (a pilot took over, or
     /// its own failsafe): the autonomy no longer flies it.
     ModeLost,
+    /// An accepted takeoff did not leave the ground in time, or the vehicle disarmed during
+    /// it: the sortie cannot start (not retried by the backend).
+    TakeoffFailed,
 }
 
 impl FlightControllerEventKind {
@@ -126,6 +129,7 @@ impl FlightControllerEventKind {
             Self::CommandTimeout => "fc_command_timeout",
             Self::ModeRefused => "fc_mode_refused",
             Self::ModeLost => "fc_mode_lost",
+            Self::TakeoffFailed => "fc_takeoff_failed",
         }
     }
 
@@ -141,6 +145,7 @@ impl FlightControllerEventKind {
             Self::CommandTimeout,
             Self::ModeRefused,
             Self::ModeLost,
+            Self::TakeoffFailed,
         ]
         .into_iter()
         .find(|k| k.name() == name)
