@@ -429,11 +429,14 @@ fn advance(
     mut dispatch: MessageReader<DispatchRequest>,
     mut tracks: MessageReader<Tracks>,
     mut servo: MessageReader<ServoCommand>,
-    mut fc_events: MessageReader<FlightControllerEvent>,
+    // With the flight controller's news kept over a step that must wait (see below).
+    (mut fc_events, mut deferred_fc): (
+        MessageReader<FlightControllerEvent>,
+        Local<Vec<FlightControllerEvent>>,
+    ),
     mut servo_target: ResMut<ServoTarget>,
     step: Res<ControlStep>,
     mut events: MessageWriter<MissionEvent>,
-    mut deferred_fc: Local<Vec<FlightControllerEvent>>,
 ) {
     let c = &config.mission;
     let h = &c.herd;
