@@ -4,6 +4,7 @@
 mod common;
 
 mod architecture;
+mod autopilot_timing;
 mod camera;
 mod campaign;
 mod campaign_shards;
@@ -22,4 +23,5 @@ mod sensors;
 mod sim_outputs;
 mod slurm_local;
 mod tracking;
+mod transitions_once;
 mod zoom_tiles;

@@ -1,7 +1,7 @@
 //! A mission transition applies once, however many fixed steps one frame runs: on the wall
 //! clock (`ehc run`) a slow frame runs two control steps before Bevy applies the state
 //! decided in the first, and the second must not decide, log and count it again.
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

@@ -6,7 +6,7 @@
 //! (`DISARM_DELAY`). The ideal profile (the simulator's default) is shown not to.
 //!
 //! pymavlink comes from `scripts/setup.sh` (`vendor/pymavlink-venv`) or `EHC_PYTHON`.
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
