@@ -144,7 +144,7 @@ fn add_sim_backend(app: &mut App, cfg: &EhcConfig) {
             api_mode: cfg.tag_radio.api_mode,
             keys,
             start_unix_s: cfg.sim.start_unix_s,
-            radio_lost_at_s: cfg.sim.faults.radio_lost_at_s,
+            faults: cfg.sim.faults.clone(),
         })
         .add_plugins(RunRecorderPlugin);
     // The camera: only when asked for (`[sim.camera] enabled`; rendering costs ms per frame).

@@ -126,6 +126,13 @@ impl Validate for EhcConfig {
                 "\"truth\" publishes no pixels: it needs detector.backend = \"simulated\"",
             );
         }
+        // Collars that no key opens: every packet would be rejected, no dispatch ever made.
+        if self.sim.tags.collared != ehc_sim::tag_device::Collared::None && self.tag_radio.keys.is_empty() {
+            v.fail(
+                "tag_radio.keys",
+                "no keys, but the simulated elephants wear collars (sim.tags.collared): the ground base could authenticate none of them",
+            );
+        }
         // The camera exposes on control steps: its period must be a whole number of them.
         let steps = self.core.step_hz / self.sim.camera.frame_rate_hz;
         if !(steps >= 1.0 - 1e-9 && (steps - steps.round()).abs() < 1e-6) {

@@ -33,13 +33,13 @@ enum Command {
         #[arg(long, value_name = "DIR", default_value = "out")]
         out: PathBuf,
         /// Simulated duration limit in seconds (overrides the scenario's `scenario.duration_s`)
-        #[arg(long, value_name = "S")]
+        #[arg(long, value_name = "S", value_parser = sim_seconds)]
         duration: Option<f64>,
         /// Benchmark: run without writing files, print the real-time factor and peak memory
         #[arg(long)]
         bench: bool,
         /// With --bench: how many runs to time
-        #[arg(long, value_name = "N", default_value_t = 3)]
+        #[arg(long, value_name = "N", default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000))]
         repeat: u32,
     },
     /// Run the autonomy on the drone against real devices: the MAVLink flight controller, the
@@ -56,7 +56,7 @@ enum Command {
         #[arg(long, value_name = "DIR", default_value = "out/run")]
         out: PathBuf,
         /// Stop after this many seconds
-        #[arg(long, value_name = "S")]
+        #[arg(long, value_name = "S", value_parser = run_seconds)]
         duration: Option<f64>,
         /// Stop when the mission is over (a sortie flown, aborted, or handed to the autopilot)
         /// and the vehicle is on the ground, disarmed; otherwise wait for the next dispatch
@@ -74,13 +74,13 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
         /// Number of runs
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", value_parser = campaign_runs)]
         runs: usize,
         /// Seed of the first run (run i uses seed + i) [default: the scenario's `core.seed`]
         #[arg(long, value_name = "S")]
         seed: Option<u64>,
         /// Runs in parallel [default: the number of cores]
-        #[arg(long, value_name = "J")]
+        #[arg(long, value_name = "J", value_parser = campaign_jobs)]
         jobs: Option<usize>,
         /// Output directory (created if missing)
         #[arg(long, value_name = "DIR", default_value = "out/campaign")]
@@ -101,7 +101,7 @@ enum Command {
         images: Option<PathBuf>,
         /// With --images: use the detections on every N-th frame only (1, 1+N, ...), flow in
         /// between. 1 keeps MOT scores comparable; the drone's pipeline runs at 3
-        #[arg(long, value_name = "N", default_value_t = 1, requires = "images")]
+        #[arg(long, value_name = "N", default_value_t = 1, requires = "images", value_parser = clap::value_parser!(u32).range(1..=10_000))]
         detect_every: u32,
         /// Configuration to read `[association]` and `[tracker]` from [default: configs/default.toml]
         #[arg(long, value_name = "FILE")]
@@ -126,7 +126,7 @@ enum Command {
         #[arg(long, value_enum, default_value_t = ehc::detect::DetectPass::AllTiles)]
         pass: ehc::detect::DetectPass,
         /// With --video: stop after this many frames
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1_000_000_000))]
         max_frames: Option<u64>,
         /// Configuration to read `[detector]` from [default: configs/default.toml]
         #[arg(long, value_name = "FILE")]
@@ -147,10 +147,10 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
         /// Run the detector on every N-th frame [default: `detector.detect_every_n_frames`]
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=10_000))]
         detect_every: Option<u32>,
         /// Stop after this many frames
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1_000_000_000))]
         frames: Option<u64>,
         /// Resize the footage first, e.g. 1280x720 (the drone camera's resolution)
         #[arg(long, value_name = "WxH", value_parser = parse_size)]
@@ -174,10 +174,10 @@ enum Command {
         #[arg(long, value_name = "N")]
         seed: Option<u64>,
         /// Frames to render, at `sim.camera.frame_rate_hz`
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
         frames: u32,
         /// Simulated seconds to fly before the first frame
-        #[arg(long, value_name = "S", default_value_t = 0.0)]
+        #[arg(long, value_name = "S", default_value_t = 0.0, value_parser = skip_seconds)]
         skip: f64,
         /// Output directory (created if missing); not needed with --bench
         #[arg(long, value_name = "DIR", required_unless_present = "bench")]
@@ -198,10 +198,10 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         scenario: Option<PathBuf>,
         /// Hours per day the collar is awake (overrides `sim.tags.power.awake_hours_per_day`)
-        #[arg(long, value_name = "H")]
+        #[arg(long, value_name = "H", value_parser = hours_per_day)]
         awake_hours: Option<f32>,
         /// Reports per second while awake (overrides `sim.tags.report_rate_hz`)
-        #[arg(long, value_name = "HZ")]
+        #[arg(long, value_name = "HZ", value_parser = report_rate_hz)]
         report_rate: Option<f32>,
     },
 }
@@ -214,7 +214,7 @@ enum BenchTarget {
         #[arg(long, value_name = "FILE")]
         image: Option<PathBuf>,
         /// Scheduled tiles to time
-        #[arg(long, value_name = "N", default_value_t = 60)]
+        #[arg(long, value_name = "N", default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
         tiles: u32,
         /// Configuration to read `[detector]` from [default: configs/default.toml]
         #[arg(long, value_name = "FILE")]
@@ -234,6 +234,51 @@ fn main() -> ExitCode {
 }
 
 /// `WxH`, both 16..=8192.
+/// A number in `[lo, hi]` (finite), or why not.
+fn bounded(s: &str, lo: f64, hi: f64) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} is out of range [{lo}, {hi}]"))
+    }
+}
+
+/// `sim --duration`: the range of `scenario.duration_s`.
+fn sim_seconds(s: &str) -> Result<f64, String> {
+    bounded(s, 1.0, 7.0 * 86_400.0)
+}
+
+/// `run --duration`: up to a year.
+fn run_seconds(s: &str) -> Result<f64, String> {
+    bounded(s, 1.0, 366.0 * 86_400.0)
+}
+
+/// `render --skip`: up to a day of simulated flight before the first frame.
+fn skip_seconds(s: &str) -> Result<f64, String> {
+    bounded(s, 0.0, 86_400.0)
+}
+
+fn campaign_runs(s: &str) -> Result<usize, String> {
+    bounded(s, 1.0, 1_000_000.0).and_then(whole).map(|v| v as usize)
+}
+
+fn campaign_jobs(s: &str) -> Result<usize, String> {
+    bounded(s, 1.0, 1024.0).and_then(whole).map(|v| v as usize)
+}
+
+fn whole(v: f64) -> Result<f64, String> {
+    if v.fract() == 0.0 { Ok(v) } else { Err(format!("{v} is not a whole number")) }
+}
+
+fn hours_per_day(s: &str) -> Result<f32, String> {
+    bounded(s, 0.0, 24.0).map(|v| v as f32)
+}
+
+fn report_rate_hz(s: &str) -> Result<f32, String> {
+    bounded(s, 0.001, 50.0).map(|v| v as f32)
+}
+
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) =
         s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}`: expected WIDTHxHEIGHT, e.g. 1280x720"))?;

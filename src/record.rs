@@ -205,6 +205,7 @@ struct MissionView<'w> {
     config: Option<Res<'w, HerdMissionConfig>>,
     world: Res<'w, WorldConfig>,
     base: Option<Res<'w, GroundBase>>,
+    waypoint_failsafe: Option<Res<'w, ehc_mission::failsafe_waypoints::WaypointFailsafe>>,
 }
 
 fn record_step(
@@ -274,12 +275,15 @@ fn record_step(
 
 /// The herding mission's outcome figures (nothing when the scripted mission flies).
 fn record_mission(o: &mut Outcome, tally: &mut HerdingTally, truth: &GroundTruth, m: &MissionView, dt: f64) {
+    if let Some(w) = &m.waypoint_failsafe {
+        o.failsafes = w.monitor.acted_names();
+    }
     let (Some(state), Some(sortie), Some(config)) = (&m.state, &m.sortie, &m.config) else { return };
     let state = *state.get();
     let h = &config.mission.herd;
     let area = &m.world.protected_area;
     o.final_state = state.name().into();
-    o.failsafes.clone_from(&sortie.failsafes);
+    o.failsafes = sortie.failsafe.acted_names();
     o.battery_reserve = config.mission.failsafe.battery_reserve;
     // The target's family, from its collar.
     let family = sortie.target_tag.and_then(|tag| {

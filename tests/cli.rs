@@ -206,3 +206,45 @@ fn campaign_writes_a_summary_and_plots() {
     let o = ehc(&["campaign", "--runs", "0", "--out", out.to_str().unwrap()]);
     assert_clean_failure(&o, &["--runs"]);
 }
+
+#[test]
+fn numbers_on_the_command_line_are_range_checked() {
+    for args in [
+        &["render", "--frames", "1", "--skip", "1e9", "--bench"][..],
+        &["render", "--frames", "1", "--skip", "nan", "--bench"],
+        &["sim", "--duration", "inf"],
+        &["sim", "--duration", "-5"],
+        &["campaign", "--runs", "0"],
+        &["campaign", "--runs", "10", "--jobs", "1e9"],
+        &["render", "--frames", "0", "--bench"],
+        &["tag-budget", "--awake-hours", "25"],
+    ] {
+        let o = ehc(args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("invalid value") && !err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn an_endless_scenario_file_is_refused_at_its_size_limit() {
+    if !std::path::Path::new("/dev/zero").exists() {
+        return;
+    }
+    let o = ehc(&["sim", "--scenario", "/dev/zero", "--duration", "1"]);
+    assert_clean_failure(&o, &["/dev/zero", "larger than"]);
+}
+
+#[test]
+fn an_image_with_too_many_pixels_is_refused_before_decoding() {
+    let dir = common::temp_dir("cli-huge-png");
+    let path = dir.join("huge.png");
+    // A PNG header declaring 30000 x 30000 RGB pixels (2.7 GB decoded).
+    let mut png = b"\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR".to_vec();
+    png.extend(30000u32.to_be_bytes());
+    png.extend(30000u32.to_be_bytes());
+    png.extend([8, 2, 0, 0, 0, 0, 0, 0, 0]);
+    std::fs::write(&path, &png).unwrap();
+    let o = ehc(&["detect", "--image", path.to_str().unwrap(), "--out", dir.join("out").to_str().unwrap()]);
+    assert_clean_failure(&o, &["huge.png", "30000x30000"]);
+}

@@ -82,7 +82,7 @@ fn a_lost_target_is_reacquired_from_gps_then_given_up() {
     // position to look for it, finds nothing, and returns.
     let cfg = default_with(
         "camera-lost",
-        "[sim.faults]\ncamera_lost_at_s = 150.0\n[mission.herd]\nacquire_timeout_s = 40.0\n",
+        "[[sim.faults]]\nkind = \"camera\"\nstart_s = 150.0\n[mission.herd]\nacquire_timeout_s = 40.0\n",
     );
     let r = run(&cfg);
     assert_safe(&r);
@@ -96,7 +96,7 @@ fn a_lost_target_is_reacquired_from_gps_then_given_up() {
 #[test]
 fn stale_tags_leave_the_drone_on_the_visual_target() {
     // The collars' radio fails once the family is found: the drone herds on what it sees.
-    let cfg = default_with("radio-lost", "[sim.faults]\nradio_lost_at_s = 135.0\n");
+    let cfg = default_with("radio-lost", "[[sim.faults]]\nkind = \"collar_radio\"\nstart_s = 135.0\n");
     let r = run(&cfg);
     assert_safe(&r);
     let stale = position_of_event(&r, "tag_stale");
@@ -133,7 +133,7 @@ fn a_no_fly_zone_is_a_geofence_too() {
 fn a_lost_flight_controller_link_lands_in_place() {
     // The companion link breaks mid-sortie: the mission says so and stops commanding; the
     // autopilot holds, then lands where it is.
-    let cfg = default_with("fc-link", "[sim.faults]\nfc_link_lost_at_s = 150.0\n");
+    let cfg = default_with("fc-link", "[[sim.faults]]\nkind = \"fc_link\"\nstart_s = 150.0\n");
     let r = run(&cfg);
     assert_safe(&r);
     let i = position_of_event(&r, "fc_link_lost");
@@ -147,7 +147,7 @@ fn a_lost_flight_controller_link_lands_in_place() {
 fn a_pilot_taking_the_mode_away_stops_the_mission_commanding() {
     // The autopilot leaves the companion mode mid-sortie (a pilot's switch): the mission yields
     // at once and commands nothing more; the autopilot holds, then lands where it is.
-    let cfg = default_with("fc-mode", "[sim.faults]\nfc_mode_lost_at_s = 150.0\n");
+    let cfg = default_with("fc-mode", "[[sim.faults]]\nkind = \"mode_switch\"\nstart_s = 150.0\n");
     let r = run(&cfg);
     assert_safe(&r);
     let lost = position_of_event(&r, "fc_mode_lost");
@@ -164,7 +164,7 @@ fn a_pilot_taking_the_mode_away_stops_the_mission_commanding() {
 
 #[test]
 fn an_autopilot_that_will_not_arm_aborts_the_sortie_on_the_pad() {
-    let cfg = default_with("fc-arm", "[sim.faults]\nfc_arming_refused = true\n");
+    let cfg = default_with("fc-arm", "[[sim.faults]]\nkind = \"arming_refused\"\nstart_s = 0.0\n");
     let r = run(&cfg);
     assert_safe(&r);
     let k = kinds(&r);

@@ -192,8 +192,8 @@ pub fn check_config(cfg: &EhcConfig) -> Result<()> {
             cfg.detector.backend
         );
     }
-    if cfg.sim.faults != Default::default() {
-        log::warn!(target: "ehc", "[sim.faults] is set but ignored by ehc run (it is for simulations)");
+    if !cfg.sim.faults.is_empty() {
+        log::warn!(target: "ehc", "[[sim.faults]] is set but ignored by ehc run (it is for simulations)");
     }
     Ok(())
 }
@@ -302,7 +302,7 @@ fn summarise(app: &App, ended_because: &str, wall_seconds: f64) -> HardwareSumma
         final_state: state.into(),
         sorties_completed: sortie.completed,
         sorties_aborted: sortie.aborted,
-        failsafes: sortie.failsafes.clone(),
+        failsafes: sortie.failsafe.acted_names(),
         events: log.events,
         vehicle: sortie.vehicle.map(|v| VehicleSummary {
             armed: v.armed,

@@ -105,7 +105,11 @@ pub struct MotResult {
 }
 
 fn read_text(path: &Path) -> Result<String, MotError> {
-    std::fs::read_to_string(path).map_err(|source| MotError::Io { path: path.to_path_buf(), source })
+    use ehc_core::limits::{LimitError, MAX_TEXT_BYTES, read_text_bounded};
+    read_text_bounded(path, MAX_TEXT_BYTES).map_err(|e| match e {
+        LimitError::Read { source, .. } => MotError::Io { path: path.to_path_buf(), source },
+        other => MotError::Io { path: path.to_path_buf(), source: std::io::Error::other(other.to_string()) },
+    })
 }
 
 /// Read a MOTChallenge `seqinfo.ini`.

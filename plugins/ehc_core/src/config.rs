@@ -33,6 +33,9 @@ pub enum ConfigError {
         /// Why.
         source: std::io::Error,
     },
+    /// The file was refused before parsing (too large, not text).
+    #[error(transparent)]
+    Refused(#[from] crate::limits::LimitError),
     /// The file is not valid TOML.
     #[error("{path} is not valid TOML: {message}")]
     Syntax {
@@ -115,6 +118,11 @@ impl Validator {
         }
     }
 
+    /// How many problems have been found so far.
+    pub fn issue_count(&self) -> usize {
+        self.issues.len()
+    }
+
     /// The problems found so far.
     pub fn into_issues(self) -> Vec<ConfigIssue> {
         self.issues
@@ -123,8 +131,11 @@ impl Validator {
 
 /// Read and parse one TOML file into a table.
 pub fn read_table(path: &Path) -> Result<toml::Table, ConfigError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+    if !path.exists() {
+        let source = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        return Err(ConfigError::Read { path: path.to_path_buf(), source });
+    }
+    let text = crate::limits::read_text_bounded(path, crate::limits::MAX_CONFIG_BYTES)?;
     text.parse::<toml::Table>()
         .map_err(|e| ConfigError::Syntax { path: path.to_path_buf(), message: e.to_string() })
 }

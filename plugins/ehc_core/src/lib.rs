@@ -35,6 +35,7 @@
 
 pub mod camera;
 pub mod config;
+pub mod limits;
 pub mod messages;
 pub mod rng;
 pub mod schedule;
@@ -42,6 +43,7 @@ pub mod time;
 pub mod world;
 
 pub use camera::CameraGeometry;
+
 pub use config::{ConfigError, ConfigIssue, Validate, Validator};
 pub use rng::SeededRng;
 pub use schedule::EhcPhase;

@@ -16,8 +16,8 @@ pub struct LabelMap {
 impl LabelMap {
     /// Reads a labels file.
     pub fn read(path: &Path) -> Result<Self, DetectorError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| DetectorError::Labels { path: path.to_owned(), message: source.to_string() })?;
+        let text = ehc_core::limits::read_text_bounded(path, ehc_core::limits::MAX_TEXT_BYTES)
+            .map_err(|e| DetectorError::Labels { path: path.to_owned(), message: e.to_string() })?;
         Self::parse(&text).map_err(|message| DetectorError::Labels { path: path.to_owned(), message })
     }
 

@@ -101,6 +101,8 @@ pub fn read_image(path: &Path) -> Result<RgbImage, MediaError> {
     if !path.exists() {
         return Err(MediaError::Missing(path.to_owned()));
     }
+    ehc_core::limits::check_image_pixels(path)
+        .map_err(|e| MediaError::Read { path: path.to_owned(), message: e.to_string() })?;
     let bgr = imgcodecs::imread(path, imgcodecs::IMREAD_COLOR)
         .map_err(|e| MediaError::Read { path: path.to_owned(), message: e.to_string() })?;
     if bgr.empty() {

@@ -73,6 +73,7 @@ pub mod autopilot;
 pub mod codec;
 pub mod config;
 pub mod frames;
+mod fuzzing;
 mod plugin;
 pub mod transport;
 

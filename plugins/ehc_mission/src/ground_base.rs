@@ -10,6 +10,12 @@
 //! near the fence (σ ≈ HDOP·UERE ≈ 4 m) cannot raise a stream of alternating events.
 //! Each change is an `IntrusionEvent`; each entry also a `DispatchRequest`. Every event is
 //! appended to the alert log (JSON lines, written and synced per event, so a crash loses none).
+//!
+//! **Silent collars**: a collar that hears the beacon stays awake and reports (it sleeps only
+//! after `sleep_after_silence_s` without the beacon, and says so in each report meanwhile). One
+//! whose last report said it heard the beacon, then silent for `collar_silent_after_s`, has lost
+//! its radio (or the base its receiver): a `collar_silent` alert (a `MissionEvent` and a line of
+//! the alert log), once per silence, and `collar_heard_again` when it reports again.
 //! The tag tracks are kept for export as GeoJSON and as a Movebank-style CSV.
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
@@ -42,12 +48,16 @@ pub struct GroundBaseConfig {
     /// Herds, for naming them in events.
     #[serde(default)]
     pub herds: Vec<HerdTags>,
+    /// A collar whose last report heard the beacon, silent for this long, raises
+    /// `collar_silent`, seconds.
+    pub collar_silent_after_s: f32,
 }
 
 impl Validate for GroundBaseConfig {
     fn validate(&self, v: &mut Validator) {
         v.range("entry_margin_m", self.entry_margin_m.into(), 0.0, 1000.0);
         v.range("exit_margin_m", self.exit_margin_m.into(), 0.0, 1000.0);
+        v.range("collar_silent_after_s", self.collar_silent_after_s.into(), 1.0, 86_400.0);
     }
 }
 
@@ -73,6 +83,12 @@ struct TagState {
     inside: bool,
     last: Option<(f64, Vec3)>,
     velocity_m_s: Vec3,
+    /// When it was last heard (any report), seconds.
+    heard_s: f64,
+    /// Its last report said it heard the beacon.
+    hears_beacon: bool,
+    /// `collar_silent` was raised for the current silence.
+    silent: bool,
 }
 
 /// The ground base's state.
@@ -102,15 +118,18 @@ impl GroundBase {
     }
 
     fn log(&mut self, event: &IntrusionEvent) {
-        let Some((path, file)) = self.alert_log.as_mut() else { return };
-        let line = serde_json::json!({
+        self.log_line(serde_json::json!({
             "time_s": event.stamp_s,
             "event": match event.kind { IntrusionKind::Entered => "entered", IntrusionKind::Left => "left" },
             "tag_id": event.tag_id,
             "herd": event.herd,
             "east_m": event.position_m.x,
             "north_m": event.position_m.y,
-        });
+        }));
+    }
+
+    fn log_line(&mut self, line: serde_json::Value) {
+        let Some((path, file)) = self.alert_log.as_mut() else { return };
         let result = writeln!(file, "{line}").and_then(|_| file.sync_data());
         if let Err(e) = result {
             let message = format!("cannot append to alert log {}: {e}", path.display());
@@ -140,6 +159,7 @@ impl Plugin for GroundBasePlugin {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn watch_geofence(
     mut reports: MessageReader<TagReport>,
     config: Res<GroundBaseConfigRes>,
@@ -147,9 +167,41 @@ fn watch_geofence(
     mut base: ResMut<GroundBase>,
     mut intrusions: MessageWriter<IntrusionEvent>,
     mut dispatch: MessageWriter<DispatchRequest>,
+    step: Res<ControlStep>,
+    mut alerts: MessageWriter<MissionEvent>,
 ) {
     let c = &config.0;
-    for r in reports.read() {
+    let now = step.elapsed_s();
+    let reports: Vec<TagReport> = reports.read().cloned().collect();
+    for r in &reports {
+        let herd = c.herds.iter().find(|h| h.tags.contains(&r.tag_id)).map(|h| h.name.clone());
+        let state = base.tags.entry(r.tag_id).or_default();
+        state.heard_s = now;
+        state.hears_beacon = r.hears_beacon;
+        if std::mem::take(&mut state.silent) {
+            let reason = format!("ground base: tag {} ({herd:?}) is heard again", r.tag_id);
+            alerts.write(MissionEvent { stamp_s: now, kind: "collar_heard_again".into(), reason });
+            base.log_line(serde_json::json!({ "time_s": now, "event": "collar_heard_again", "tag_id": r.tag_id, "herd": herd }));
+        }
+    }
+    let mut silent = Vec::new();
+    for (id, t) in base.tags.iter_mut() {
+        let quiet_s = now - t.heard_s;
+        if !t.silent && t.hears_beacon && quiet_s > f64::from(c.collar_silent_after_s) {
+            t.silent = true;
+            silent.push((*id, quiet_s));
+        }
+    }
+    for (id, quiet_s) in silent {
+        let herd = c.herds.iter().find(|h| h.tags.contains(&id)).map(|h| h.name.clone());
+        let reason = format!(
+            "ground base: tag {id} ({herd:?}) silent for {quiet_s:.0} s after hearing the beacon: its radio or the base's receiver has failed"
+        );
+        log::warn!("{reason}");
+        alerts.write(MissionEvent { stamp_s: now, kind: "collar_silent".into(), reason });
+        base.log_line(serde_json::json!({ "time_s": now, "event": "collar_silent", "tag_id": id, "herd": herd, "silent_s": quiet_s }));
+    }
+    for r in &reports {
         if r.fix.quality == FixQuality::NoFix {
             continue;
         }
@@ -302,6 +354,49 @@ mod tests {
         }
     }
 
+    /// A collar that heard the beacon and falls silent raises one `collar_silent`, and one
+    /// `collar_heard_again` when it comes back; one that stopped hearing the beacon (walking
+    /// out of range, about to sleep) raises nothing.
+    #[test]
+    fn a_collar_silent_after_hearing_the_beacon_raises_an_alert() {
+        let mut app = App::new();
+        app.add_plugins((MinimalPlugins, EhcCorePlugin::simulated(30.0, 1)))
+            .insert_resource(WorldConfig {
+                base: GeoOrigin { lat_deg: 7.9, lon_deg: 80.7, alt_m: 100.0 },
+                home_m: [0.0, 0.0],
+                protected_area: ProtectedArea::Circle { center_m: [0.0, 0.0], radius_m: 500.0 },
+            })
+            .add_plugins(GroundBasePlugin(GroundBaseConfig {
+                entry_margin_m: 0.0,
+                exit_margin_m: 20.0,
+                herds: vec![],
+                collar_silent_after_s: 2.0,
+            }));
+        #[derive(Resource, Default)]
+        struct Kinds(Vec<String>);
+        app.init_resource::<Kinds>();
+        app.add_systems(
+            FixedUpdate,
+            (|mut e: MessageReader<MissionEvent>, mut k: ResMut<Kinds>| {
+                k.0.extend(e.read().map(|e| e.kind.clone()))
+            })
+            .in_set(EhcPhase::Control),
+        );
+        app.update();
+        let steps = |app: &mut App, n: usize| (0..n).for_each(|_| app.update());
+        // Tag 3 hears the beacon, then goes quiet for 3 s (90 steps): one alert.
+        app.world_mut().write_message(report(3, 0.0, 600.0));
+        // Tag 4 had stopped hearing it: its silence is the collar going to sleep.
+        app.world_mut().write_message(TagReport { hears_beacon: false, ..report(4, 0.0, 700.0) });
+        steps(&mut app, 90);
+        assert_eq!(app.world().resource::<Kinds>().0, ["collar_silent"]);
+        steps(&mut app, 90);
+        assert_eq!(app.world().resource::<Kinds>().0.len(), 1, "once per silence");
+        app.world_mut().write_message(report(3, 6.0, 590.0));
+        steps(&mut app, 2);
+        assert_eq!(app.world().resource::<Kinds>().0, ["collar_silent", "collar_heard_again"]);
+    }
+
     #[test]
     fn hysteresis_gives_one_event_per_crossing_and_logs_it() {
         let dir = std::env::temp_dir().join(format!("ehc-ground-base-{}", std::process::id()));
@@ -319,6 +414,7 @@ mod tests {
                 entry_margin_m: 0.0,
                 exit_margin_m: 20.0,
                 herds: vec![HerdTags { name: "A".into(), tags: vec![3] }],
+                collar_silent_after_s: 30.0,
             }));
         app.world_mut().resource_mut::<GroundBase>().open_alert_log(&log_path).unwrap();
         // Noisy walk in across the fence, dithering around it, then out past the exit margin.

@@ -224,6 +224,16 @@ pub struct FailsafeConfig {
     /// Failed arming attempts (the flight controller's own reports) before a sortie is
     /// aborted on the pad.
     pub arming_attempts: u32,
+    /// The drone's GPS heard once, then no fix for this long: lost, seconds.
+    pub gps_timeout_s: f32,
+    /// A drone GPS fix with an HDOP over this is degraded.
+    pub gps_max_hdop: f32,
+    /// A drone GPS fix this far (horizontally) from the flight controller's position is
+    /// degraded (a jump), metres.
+    pub gps_jump_m: f32,
+    /// No camera frame (tracks) for this long while acquiring or herding: the camera is lost,
+    /// seconds.
+    pub camera_timeout_s: f32,
 }
 
 impl Default for FailsafeConfig {
@@ -240,6 +250,10 @@ impl Default for FailsafeConfig {
             hold_before_return_s: 3.0,
             fc_link_timeout_s: 3.0,
             arming_attempts: 3,
+            gps_timeout_s: 5.0,
+            gps_max_hdop: 5.0,
+            gps_jump_m: 30.0,
+            camera_timeout_s: 3.0,
         }
     }
 }
@@ -259,13 +273,15 @@ impl Validate for FailsafeConfig {
         v.range("hold_before_return_s", self.hold_before_return_s.into(), 0.0, 600.0);
         v.range("fc_link_timeout_s", self.fc_link_timeout_s.into(), 0.1, 600.0);
         v.range("arming_attempts", self.arming_attempts.into(), 1.0, 100.0);
+        v.range("gps_timeout_s", self.gps_timeout_s.into(), 0.1, 600.0);
+        v.range("gps_max_hdop", self.gps_max_hdop.into(), 0.5, 100.0);
+        v.range("gps_jump_m", self.gps_jump_m.into(), 1.0, 10_000.0);
+        v.range("camera_timeout_s", self.camera_timeout_s.into(), 0.1, 600.0);
         if self.min_altitude_m >= self.max_altitude_m {
             v.fail("min_altitude_m", "must be below max_altitude_m");
         }
         for (i, z) in self.no_fly_zones.iter().enumerate() {
-            if z.vertices_m.len() < 3 {
-                v.fail(&format!("no_fly_zones[{i}].vertices_m"), "a polygon needs at least 3 vertices");
-            }
+            ehc_core::world::check_polygon(v, &format!("no_fly_zones[{i}].vertices_m"), &z.vertices_m);
         }
     }
 }

@@ -54,7 +54,8 @@ use bevy::prelude::*;
 use ehc_core::prelude::*;
 use ehc_pid::{ServoCommand, ServoGoal, ServoSystems, ServoTarget};
 
-use crate::failsafe::{charge_left_after_return, geofence_breach};
+use crate::failsafe_monitor::{FailsafeMonitor, StepContext};
+use crate::failsafe_policy::{FailsafeAction, FailsafeCause, MissionPhase};
 use crate::ground_base::{GroundBaseSystems, HerdTags};
 use crate::guidance::{Facing, fly_to};
 use crate::herd_memory::{HerdMemory, MemoryLimits, Sighting};
@@ -128,12 +129,17 @@ impl MissionState {
         }
     }
 
-    /// States in which the failsafes are checked.
-    fn guarded(self) -> bool {
-        matches!(
-            self,
-            MissionState::Takeoff | MissionState::Transit | MissionState::Acquire | MissionState::Herd
-        )
+    /// The failsafe policy's phase for this state, with the vehicle `on_ground` or not.
+    fn failsafe_phase(self, on_ground: bool) -> MissionPhase {
+        match self {
+            MissionState::Idle => MissionPhase::OnPad,
+            MissionState::Takeoff if on_ground => MissionPhase::OnPad,
+            MissionState::Takeoff => MissionPhase::Takeoff,
+            MissionState::Transit | MissionState::Acquire | MissionState::Herd => MissionPhase::Mission,
+            MissionState::Return => MissionPhase::Returning,
+            MissionState::Land => MissionPhase::Landing,
+            MissionState::LinkLost | MissionState::Yielded => MissionPhase::FlightControllerFlies,
+        }
     }
 }
 
@@ -218,8 +224,6 @@ pub struct Sortie {
     pub herd_tracks: Vec<u64>,
     /// The herd as seen.
     pub herd: Option<HerdEstimate>,
-    /// Hover in place until then (after a geofence breach), seconds.
-    pub hold_until_s: f64,
     /// When the mission decided the herd was expelled.
     pub expelled_at_s: Option<f64>,
     /// Sorties flown to the end (landed back home).
@@ -228,8 +232,6 @@ pub struct Sortie {
     pub aborted: u32,
     /// Failed arming attempts in this take-off, with the autopilot's reasons.
     pub arming_failures: Vec<String>,
-    /// The backend said the flight controller's link is down (`FlightControllerEvent`).
-    pub fc_link_down: bool,
     /// A dispatch that came while Idle before the vehicle could take it (no vehicle state yet,
     /// or not on the ground): taken as soon as it can be.
     pub pending_dispatch: Option<DispatchRequest>,
@@ -237,8 +239,10 @@ pub struct Sortie {
     pub tag_stale_reported: bool,
     /// The drone's current, filtered, amperes.
     pub current_a: f32,
-    /// Failsafes that fired, by kind, in order.
-    pub failsafes: Vec<String>,
+    /// The failsafe policy's inputs and memory; the causes it acted on, in order.
+    pub failsafe: FailsafeMonitor,
+    /// The policy's selection holds the drone where it is (a delayed rule's hold).
+    pub failsafe_hold: bool,
     /// The herd's rearmost current track: its distance beyond the boundary (metres) and when.
     pub herd_rear: Option<(f32, f64)>,
     /// Where to land (`None`: home).
@@ -426,7 +430,7 @@ fn advance(
     mut dispatch: MessageReader<DispatchRequest>,
     mut tracks: MessageReader<Tracks>,
     mut servo: MessageReader<ServoCommand>,
-    mut fc_events: MessageReader<FlightControllerEvent>,
+    (mut fc_events, mut gps): (MessageReader<FlightControllerEvent>, MessageReader<GpsFix>),
     mut servo_target: ResMut<ServoTarget>,
     step: Res<ControlStep>,
     mut events: MessageWriter<MissionEvent>,
@@ -444,6 +448,10 @@ fn advance(
     }
     update_tags(sortie, &mut reports, h.velocity_filter_s);
     let latest_tracks = tracks.read().last().cloned();
+    if latest_tracks.is_some() {
+        sortie.failsafe.observe_frame(now);
+    }
+    sortie.failsafe.observe_gps(gps.read());
     let latest_servo = servo.read().last().cloned();
     // A dispatch is kept until the vehicle can take it (on hardware the ground base may call
     // before the flight controller is heard): only while Idle, the latest one.
@@ -453,15 +461,7 @@ fn advance(
         sortie.pending_dispatch = Some(r);
     }
     let fc: Vec<FlightControllerEvent> = fc_events.read().cloned().collect();
-    for e in &fc {
-        match e.kind {
-            FlightControllerEventKind::LinkLost => sortie.fc_link_down = true,
-            FlightControllerEventKind::LinkRestored | FlightControllerEventKind::Connected => {
-                sortie.fc_link_down = false
-            }
-            _ => {}
-        }
-    }
+    sortie.failsafe.observe_flight_controller(&fc);
     let Some(vs) = sortie.vehicle else { return };
     let s = *state.get();
     if sortie.default_pitch_deg.is_none() {
@@ -474,45 +474,6 @@ fn advance(
     let mut t = Transitions { next: &mut next, events: &mut events, now, from: s, done: false };
     let home = Vec2::from_array(world.home_m);
 
-    // The link to the flight controller: the backend says it is down, or nothing has come for
-    // too long.
-    let silent_s = now - vs.stamp_s;
-    let flying_by_itself = matches!(s, MissionState::LinkLost | MissionState::Yielded);
-    if s != MissionState::Idle && !flying_by_itself {
-        let why = if sortie.fc_link_down {
-            let said = fc.iter().rev().find(|e| e.kind == FlightControllerEventKind::LinkLost);
-            Some(said.map_or_else(|| "the backend reports the link down".to_string(), |e| e.reason.clone()))
-        } else if silent_s > f64::from(f.fc_link_timeout_s) {
-            Some(format!("no vehicle state for {silent_s:.1} s"))
-        } else {
-            None
-        };
-        if let Some(why) = why {
-            sortie.failsafes.push("fc_link_lost".into());
-            t.go(
-                sortie,
-                MissionState::LinkLost,
-                "fc_link_lost",
-                format!("{why}: the flight controller's failsafe flies"),
-            );
-        }
-    }
-    if s == MissionState::LinkLost && silent_s < 0.5 && !sortie.fc_link_down {
-        t.go(sortie, MissionState::Return, "fc_link_restored", "vehicle state is back".into());
-    }
-    // The autopilot left our mode: a pilot (or its own failsafe) has the vehicle.
-    if let Some(e) = fc.iter().find(|e| e.kind == FlightControllerEventKind::ModeLost)
-        && s != MissionState::Idle
-        && s != MissionState::Yielded
-    {
-        sortie.failsafes.push("fc_mode_lost".into());
-        t.go(
-            sortie,
-            MissionState::Yielded,
-            "fc_mode_lost",
-            format!("{}: the flight controller flies; the mission stops commanding", e.reason),
-        );
-    }
     // Arming refused on the pad: a few tries (the backend retries the sequence), then give up.
     if s == MissionState::Takeoff && vs.landed && !vs.armed {
         for e in fc.iter().filter(|e| {
@@ -526,74 +487,54 @@ fn advance(
         }) {
             sortie.arming_failures.push(format!("{}: {}", e.kind.name(), e.reason));
         }
-        if sortie.arming_failures.len() >= f.arming_attempts as usize {
-            sortie.failsafes.push("takeoff_aborted".into());
+    }
+    // The failsafe policy: the step's conditions in, one action out, applied alone.
+    let on_ground = vs.landed && !vs.armed;
+    let phase = s.failsafe_phase(vs.landed);
+    let refused = (s == MissionState::Takeoff && sortie.arming_failures.len() >= f.arming_attempts as usize)
+        .then(|| sortie.arming_failures.join("; "));
+    let cx = StepContext {
+        config: f,
+        now_s: now,
+        home,
+        cruise_m_s: c.cruise_speed_m_s,
+        landing_m_s: c.landing_speed_m_s,
+        current_a: sortie.current_a,
+        phase,
+        above_floor: matches!(s, MissionState::Transit | MissionState::Acquire | MissionState::Herd),
+        judge_battery: phase != MissionPhase::OnPad || sortie.pending_dispatch.is_some(),
+        camera_expected_since_s: matches!(s, MissionState::Acquire | MissionState::Herd)
+            .then_some(sortie.since_s),
+        arming_refused: refused.as_deref(),
+    };
+    let conditions = sortie.failsafe.conditions(&vs, &cx);
+    let selection = sortie.failsafe.decide(f, phase, on_ground, conditions, now);
+    sortie.failsafe_hold = selection.action == FailsafeAction::Hold;
+    if let Some(cause) = selection.cause {
+        apply_failsafe(sortie, &mut t, &vs, cause, selection.action, selection.changed);
+    }
+    // The flight controller answers again after its link was lost: home if airborne.
+    if s == MissionState::LinkLost && !conditions.fc_link_lost && !conditions.fc_mode_lost {
+        if on_ground {
             sortie.aborted += 1;
-            let reasons = sortie.arming_failures.join("; ");
             t.go(
                 sortie,
                 MissionState::Idle,
-                "takeoff_aborted",
-                format!("the flight controller would not arm ({reasons}): sortie aborted on the pad"),
+                "fc_link_restored",
+                "vehicle state is back, on the ground".into(),
             );
+        } else {
+            t.go(sortie, MissionState::Return, "fc_link_restored", "vehicle state is back".into());
         }
     }
-    // A critically low battery lands where the drone is, whatever it was doing.
-    let airborne_state = !matches!(
-        s,
-        MissionState::Idle | MissionState::LinkLost | MissionState::Yielded | MissionState::Land
-    );
-    if airborne_state && vs.battery.remaining < f.battery_critical {
-        sortie.failsafes.push("land_critical_battery".into());
-        sortie.land_at = Some(vs.position_m.truncate());
-        t.go(
-            sortie,
-            MissionState::Land,
-            "land_critical_battery",
-            format!(
-                "{:.0}% left, under the critical {:.0}%: landing here",
-                vs.battery.remaining * 100.0,
-                f.battery_critical * 100.0
-            ),
-        );
-    }
-    // Battery and geofence.
-    if s.guarded() {
-        let left = charge_left_after_return(
-            f,
-            &vs.battery,
-            sortie.current_a,
-            vs.position_m,
-            home,
-            c.cruise_speed_m_s,
-            c.landing_speed_m_s,
-        );
-        if left < f.battery_reserve {
-            sortie.failsafes.push("return_low_battery".into());
-            t.go(
-                sortie,
-                MissionState::Return,
-                "return_low_battery",
-                format!(
-                    "{:.0}% left, {:.0}% after the flight home: reserve is {:.0}%",
-                    vs.battery.remaining * 100.0,
-                    left * 100.0,
-                    f.battery_reserve * 100.0
-                ),
-            );
-        }
-        let airborne = matches!(s, MissionState::Transit | MissionState::Acquire | MissionState::Herd);
-        if let Some((kind, why)) = geofence_breach(f, vs.position_m, home, airborne) {
-            sortie.failsafes.push(kind.into());
-            sortie.hold_until_s = now + f64::from(f.hold_before_return_s);
-            t.go(sortie, MissionState::Return, kind, format!("{why}: hold, then return"));
-        }
-    }
+    // A hold, a disarm on the pad, or a hand-over: the state's own logic waits too.
+    let paused =
+        matches!(selection.action, FailsafeAction::Hold | FailsafeAction::Disarm | FailsafeAction::Yield);
 
     let area = &world.protected_area;
     let mut goal = None;
     // A failsafe decided this step: the state's own logic waits for the next state.
-    if !t.done {
+    if !t.done && !paused {
         match s {
             MissionState::Idle => {
                 if let Some(r) = sortie.pending_dispatch.take_if(|_| vs.landed) {
@@ -829,10 +770,7 @@ fn advance(
             }
             MissionState::Return => {
                 let d = vs.position_m.truncate().distance(home);
-                if now >= sortie.hold_until_s
-                    && d < h.home_radius_m
-                    && vs.velocity_m_s.truncate().length() < 0.5
-                {
+                if d < h.home_radius_m && vs.velocity_m_s.truncate().length() < 0.5 {
                     t.go(sortie, MissionState::Land, "land", format!("{d:.1} m from home"));
                 }
             }
@@ -847,6 +785,68 @@ fn advance(
     }
     if servo_target.0 != goal {
         servo_target.0 = goal;
+    }
+}
+
+/// Apply the failsafe policy's one selected action (`changed`: newly selected, report it).
+fn apply_failsafe(
+    sortie: &mut Sortie,
+    t: &mut Transitions,
+    vs: &VehicleState,
+    cause: FailsafeCause,
+    action: FailsafeAction,
+    changed: bool,
+) {
+    let s = t.from;
+    let why = sortie.failsafe.detail(cause).to_string();
+    let kind = cause.name();
+    let tell = |t: &mut Transitions, what: &str| {
+        if changed {
+            t.events.write(MissionEvent {
+                stamp_s: t.now,
+                kind: kind.into(),
+                reason: format!("{} ({what}): {why}", s.name()),
+            });
+        }
+    };
+    match action {
+        FailsafeAction::None => {}
+        FailsafeAction::Warn => tell(t, "warning"),
+        FailsafeAction::Hold => tell(t, "hold"),
+        FailsafeAction::Return => match s {
+            MissionState::Takeoff | MissionState::Transit | MissionState::Acquire | MissionState::Herd => {
+                t.go(sortie, MissionState::Return, kind, why.clone())
+            }
+            _ => tell(t, "returning"),
+        },
+        FailsafeAction::Land => match s {
+            MissionState::Land => tell(t, "landing"),
+            _ => {
+                sortie.land_at = Some(vs.position_m.truncate());
+                t.go(sortie, MissionState::Land, kind, why.clone())
+            }
+        },
+        FailsafeAction::Disarm => match s {
+            MissionState::Takeoff => {
+                sortie.aborted += 1;
+                t.go(sortie, MissionState::Idle, kind, why.clone())
+            }
+            _ => tell(t, "stays on the pad"),
+        },
+        FailsafeAction::Yield => {
+            let to = if cause == FailsafeCause::FcModeLost {
+                MissionState::Yielded
+            } else {
+                MissionState::LinkLost
+            };
+            if s != to {
+                let what = match to {
+                    MissionState::Yielded => "the flight controller flies; the mission stops commanding",
+                    _ => "the flight controller's failsafe flies",
+                };
+                t.go(sortie, to, kind, format!("{why}: {what}"));
+            }
+        }
     }
 }
 
@@ -897,6 +897,7 @@ fn command(
     sound_out.write(SoundCommand { on: s == MissionState::Herd && on_side });
     let cmd = match s {
         MissionState::Idle | MissionState::LinkLost | MissionState::Yielded => return,
+        _ if sortie.failsafe_hold => VelocityCommand::HOLD,
         MissionState::Takeoff => fly_to(c, &vs, home.extend(h.cruise_altitude_m), false, Facing::Keep),
         MissionState::Transit => match target {
             Some(p) => fly_to(
@@ -927,7 +928,6 @@ fn command(
             let dt = step.dt_s as f32;
             herd_command(c, &sortie, &vs, area, servo.as_ref(), target, (&mut *orbit_integral, dt))
         }
-        MissionState::Return if now < sortie.hold_until_s => VelocityCommand::HOLD,
         MissionState::Return => fly_to(c, &vs, home.extend(h.cruise_altitude_m), false, Facing::Travel),
         MissionState::Land => fly_to(c, &vs, sortie.land_at.unwrap_or(home).extend(0.0), true, Facing::Keep),
     };

@@ -9,6 +9,11 @@
 //!   [`failsafe`] (battery reserve, geofence, link loss);
 //! * a **scripted waypoint mission** ([`waypoints`], `mode = "waypoints"`) for patrols and tests.
 //!
+//! Both fly under one **failsafe policy** ([`failsafe_policy`]): a pure function from the
+//! step's conditions ([`failsafe_monitor`] gathers them) to the one most severe action (none <
+//! warn < hold < return < land < disarm < yield), in every phase from the pad to the landing
+//! ([`failsafe_waypoints`] applies it to the waypoints).
+//!
 //! It also holds the **ground base** ([`ground_base`]): the farm station's geofence that turns
 //! collar reports into intrusion events, an alert log and dispatch requests.
 //!
@@ -45,6 +50,9 @@
 //! app.update();
 //! ```
 pub mod failsafe;
+pub mod failsafe_monitor;
+pub mod failsafe_policy;
+pub mod failsafe_waypoints;
 pub mod ground_base;
 pub mod guidance;
 pub mod herd_config;

@@ -8,6 +8,7 @@ use ehc_core::config::{Validate, Validator};
 use ehc_core::prelude::*;
 use serde::Deserialize;
 
+use crate::failsafe_waypoints::{WaypointFailsafe, command_takeover, guard_waypoints};
 use crate::guidance::{Facing, fly_to};
 
 /// One waypoint.
@@ -117,6 +118,11 @@ impl Validate for MissionConfig {
         }
         for (i, w) in self.waypoints.iter().enumerate() {
             v.range(&format!("waypoints[{i}].hold_s"), w.hold_s.into(), 0.0, 86_400.0);
+            ehc_core::world::check_point(
+                v,
+                &format!("waypoints[{i}].position_m"),
+                [w.position_m[0], w.position_m[1]],
+            );
             v.range(&format!("waypoints[{i}].position_m[2]"), w.position_m[2].into(), 0.0, 500.0);
         }
     }
@@ -153,10 +159,17 @@ impl Plugin for ScriptedMissionPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(MissionConfigRes(self.0.clone()))
             .init_resource::<ScriptedMission>()
+            .init_resource::<WaypointFailsafe>()
             .configure_sets(FixedUpdate, MissionSystems::Advance.in_set(EhcPhase::Decide))
             .configure_sets(FixedUpdate, MissionSystems::Command.in_set(EhcPhase::Control))
-            .add_systems(FixedUpdate, advance_waypoints.in_set(MissionSystems::Advance))
-            .add_systems(FixedUpdate, command_waypoint.in_set(MissionSystems::Command));
+            .add_systems(
+                FixedUpdate,
+                (guard_waypoints, advance_waypoints).chain().in_set(MissionSystems::Advance),
+            )
+            .add_systems(
+                FixedUpdate,
+                (command_waypoint, command_takeover).chain().in_set(MissionSystems::Command),
+            );
     }
 }
 
@@ -166,12 +179,13 @@ fn advance_waypoints(
     mut mission: ResMut<ScriptedMission>,
     step: Res<ControlStep>,
     mut events: MessageWriter<MissionEvent>,
+    failsafe: Res<WaypointFailsafe>,
 ) {
     let Some(state) = states.read().last() else {
         return;
     };
     let c = &config.0;
-    if mission.complete {
+    if mission.complete || failsafe.overrides_waypoints() {
         return;
     }
     let Some(wp) = c.waypoints.get(mission.current) else {
@@ -218,10 +232,14 @@ fn command_waypoint(
     mission: Res<ScriptedMission>,
     mut velocity_out: MessageWriter<VelocityCommand>,
     mut sound_out: MessageWriter<SoundCommand>,
+    failsafe: Res<WaypointFailsafe>,
 ) {
     let Some(state) = states.read().last() else {
         return;
     };
+    if failsafe.overrides_waypoints() {
+        return;
+    }
     let c = &config.0;
     let Some(wp) = c.waypoints.get(mission.current) else {
         sound_out.write(SoundCommand { on: false });
@@ -266,7 +284,13 @@ mod tests {
                     velocity_m_s: Vec3::ZERO,
                     attitude: Quat::IDENTITY,
                     heading_rad: ideal.heading,
-                    battery: Default::default(),
+                    // A full pack: the failsafes watch the battery too.
+                    battery: BatteryState {
+                        voltage_v: 25.0,
+                        current_a: 0.0,
+                        remaining: 1.0,
+                        consumed_mah: 0.0,
+                    },
                     armed: true,
                     landed: false,
                 });

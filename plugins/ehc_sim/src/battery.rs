@@ -44,6 +44,12 @@ impl Battery {
         self.consumed_mah = self.consumed_mah.min(f64::from(self.config.capacity_mah));
     }
 
+    /// Lose `share` of the capacity at once (a failed cell).
+    pub fn lose_charge(&mut self, share: f32) {
+        let lost = f64::from(share.clamp(0.0, 1.0)) * f64::from(self.config.capacity_mah);
+        self.consumed_mah = (self.consumed_mah + lost).min(f64::from(self.config.capacity_mah));
+    }
+
     /// Charge left, 0..1.
     pub fn remaining(&self) -> f32 {
         (1.0 - self.consumed_mah / f64::from(self.config.capacity_mah)).clamp(0.0, 1.0) as f32

@@ -30,55 +30,169 @@ pub struct SimConfig {
     /// `[[sim.herds]]`: the families present at the start.
     #[serde(default)]
     pub herds: Vec<HerdSpawn>,
-    /// `[sim.faults]`: failures injected at set times (none by default).
+    /// `[[sim.faults]]`: failures injected in windows of time (none by default).
     #[serde(default)]
     pub faults: FaultsConfig,
 }
 
-/// `[sim.faults]`: what breaks, and when (simulated seconds); every field is optional.
-#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FaultsConfig {
-    /// The collars' radio link to the ground base goes silent (no packet is delivered after).
-    #[serde(default)]
-    pub radio_lost_at_s: Option<f64>,
-    /// The camera stops delivering frames.
-    #[serde(default)]
-    pub camera_lost_at_s: Option<f64>,
-    /// The link between the autonomy and the flight controller breaks: no vehicle state reaches
-    /// the autonomy and no command reaches the autopilot, which runs its own failsafe
+/// What an injected fault breaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// The collars' radio link to the ground base: nothing sent in the window arrives.
+    CollarRadio,
+    /// The camera delivers no frames.
+    Camera,
+    /// The link between the autonomy and the flight controller: no vehicle state reaches the
+    /// autonomy and no command the autopilot, which runs its own failsafe
     /// (`[sim.drone] link_loss_land_after_s`).
-    #[serde(default)]
-    pub fc_link_lost_at_s: Option<f64>,
-    /// The autopilot leaves the companion-controlled mode (a pilot flips the mode switch): it
-    /// reports `ModeLost` once, ignores the autonomy's setpoints from then on, holds, and lands
-    /// where it is after `[sim.drone] link_loss_land_after_s` (the pilot bringing it down).
-    #[serde(default)]
-    pub fc_mode_lost_at_s: Option<f64>,
+    FcLink,
+    /// A pilot flips the mode switch at `start_s`: the autopilot reports `ModeLost`, ignores the
+    /// autonomy from then on (the pilot keeps the vehicle: the window's end does not give it
+    /// back), holds, and lands where it is after `link_loss_land_after_s`.
+    ModeSwitch,
     /// The autopilot refuses to arm (a preflight check fails): each climb asked on the pad is
     /// answered with `ArmingFailed`, every `ARMING_RETRY_S` while it is still asked.
-    #[serde(default)]
-    pub fc_arming_refused: bool,
+    ArmingRefused,
+    /// The drone's GPS has no fix (its GGA sentences say quality 0).
+    GpsDropout,
+    /// The drone's GPS reports `hdop` (default 8) and its error grows as much.
+    GpsDegraded,
+    /// The drone's GPS fix is offset by `offset_m` (default 60 m east).
+    GpsJump,
+    /// One of the hexacopter's six motors stops: five give at most 5/6 of the thrust; the
+    /// autopilot holds if that still lifts the drone with a margin, and lands otherwise.
+    MotorFailure,
+    /// The pack loses `charge` (default 0.3) of its capacity at `start_s` (a cell fails).
+    BatterySag,
+    /// The wind gains `wind_m_s` (default 8 m/s from the west).
+    WindBurst,
+    /// The ground base's serial line to its XBee module is unplugged: no byte arrives, and the
+    /// frame on the line when it comes back is cut.
+    SerialDisconnect,
 }
 
-impl FaultsConfig {
-    /// Whether the fault at `at` has happened by `now_s`.
-    pub fn active(at: Option<f64>, now_s: f64) -> bool {
-        at.is_some_and(|t| now_s >= t)
+impl FaultKind {
+    /// Every kind.
+    pub const ALL: [FaultKind; 12] = [
+        FaultKind::CollarRadio,
+        FaultKind::Camera,
+        FaultKind::FcLink,
+        FaultKind::ModeSwitch,
+        FaultKind::ArmingRefused,
+        FaultKind::GpsDropout,
+        FaultKind::GpsDegraded,
+        FaultKind::GpsJump,
+        FaultKind::MotorFailure,
+        FaultKind::BatterySag,
+        FaultKind::WindBurst,
+        FaultKind::SerialDisconnect,
+    ];
+}
+
+/// `[[sim.faults]]`: one fault and its window (simulated seconds).
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultWindow {
+    /// What breaks.
+    pub kind: FaultKind,
+    /// When it starts, seconds.
+    pub start_s: f64,
+    /// When it ends, seconds (absent: at the end of the run).
+    #[serde(default)]
+    pub end_s: Option<f64>,
+    /// `gps_degraded`: the HDOP reported.
+    #[serde(default)]
+    pub hdop: Option<f32>,
+    /// `gps_jump`: the offset of the fix, ENU metres (east, north).
+    #[serde(default)]
+    pub offset_m: Option<[f32; 2]>,
+    /// `battery_sag`: the share of the capacity lost, 0..1.
+    #[serde(default)]
+    pub charge: Option<f32>,
+    /// `wind_burst`: the wind added, ENU m/s.
+    #[serde(default)]
+    pub wind_m_s: Option<[f32; 3]>,
+}
+
+impl FaultWindow {
+    /// A window of `kind` from `start_s` to `end_s` with the kind's default parameters.
+    pub fn new(kind: FaultKind, start_s: f64, end_s: Option<f64>) -> Self {
+        Self { kind, start_s, end_s, hdop: None, offset_m: None, charge: None, wind_m_s: None }
+    }
+
+    /// Whether it is under way at `now_s`.
+    pub fn covers(&self, now_s: f64) -> bool {
+        now_s >= self.start_s && self.end_s.is_none_or(|end| now_s < end)
     }
 }
 
-impl Validate for FaultsConfig {
+/// `[[sim.faults]]`: the faults injected (none by default).
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, serde::Serialize)]
+#[serde(transparent)]
+pub struct FaultsConfig(pub Vec<FaultWindow>);
+
+impl FaultsConfig {
+    /// The window of `kind` under way at `now_s`, if any.
+    pub fn active(&self, kind: FaultKind, now_s: f64) -> Option<&FaultWindow> {
+        self.0.iter().find(|w| w.kind == kind && w.covers(now_s))
+    }
+
+    /// Whether a window of `kind` has started by `now_s` (for faults that stay once begun).
+    pub fn started(&self, kind: FaultKind, now_s: f64) -> Option<&FaultWindow> {
+        self.0.iter().find(|w| w.kind == kind && now_s >= w.start_s)
+    }
+
+    /// No fault at all.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+impl FaultsConfig {
+    /// Check every window, under `key` (`faults`: `faults[3].end_s`).
+    pub fn validate_as(&self, key: &str, v: &mut Validator) {
+        if self.0.len() > MAX_FAULT_WINDOWS {
+            v.fail(key, format!("{} windows: at most {MAX_FAULT_WINDOWS}", self.0.len()));
+        }
+        for (i, w) in self.0.iter().enumerate() {
+            v.section(&format!("{key}[{i}]"), w);
+        }
+    }
+}
+
+/// The most fault windows a scenario may list.
+pub const MAX_FAULT_WINDOWS: usize = 1000;
+
+impl Validate for FaultWindow {
     fn validate(&self, v: &mut Validator) {
-        for (name, at) in [
-            ("radio_lost_at_s", self.radio_lost_at_s),
-            ("camera_lost_at_s", self.camera_lost_at_s),
-            ("fc_link_lost_at_s", self.fc_link_lost_at_s),
-            ("fc_mode_lost_at_s", self.fc_mode_lost_at_s),
-        ] {
-            if let Some(t) = at {
-                v.range(name, t, 0.0, 1.0e7);
+        v.range("start_s", self.start_s, 0.0, 1.0e7);
+        if let Some(end) = self.end_s {
+            v.range("end_s", end, 0.0, 1.0e7);
+            if end <= self.start_s {
+                v.fail("end_s", format!("{end} s is not after start_s ({} s)", self.start_s));
             }
+        }
+        let wrong_kind = |v: &mut Validator, key: &str, set: bool, kind: FaultKind| {
+            if set && self.kind != kind {
+                v.fail(key, format!("only for kind = {:?}", kind));
+            }
+        };
+        wrong_kind(v, "hdop", self.hdop.is_some(), FaultKind::GpsDegraded);
+        wrong_kind(v, "offset_m", self.offset_m.is_some(), FaultKind::GpsJump);
+        wrong_kind(v, "charge", self.charge.is_some(), FaultKind::BatterySag);
+        wrong_kind(v, "wind_m_s", self.wind_m_s.is_some(), FaultKind::WindBurst);
+        if let Some(h) = self.hdop {
+            v.range("hdop", h.into(), 0.5, 99.0);
+        }
+        for (i, o) in self.offset_m.iter().flatten().enumerate() {
+            v.range(&format!("offset_m[{i}]"), (*o).into(), -10_000.0, 10_000.0);
+        }
+        if let Some(c) = self.charge {
+            v.range("charge", c.into(), 0.0, 1.0);
+        }
+        for (i, w) in self.wind_m_s.iter().flatten().enumerate() {
+            v.range(&format!("wind_m_s[{i}]"), (*w).into(), -30.0, 30.0);
         }
     }
 }
@@ -277,7 +391,7 @@ impl Validate for SimConfig {
         for (i, herd) in self.herds.iter().enumerate() {
             v.section(&format!("herds[{i}]"), herd);
         }
-        v.section("faults", &self.faults);
+        self.faults.validate_as("faults", v);
     }
 }
 

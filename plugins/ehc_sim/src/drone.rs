@@ -11,6 +11,7 @@ use ehc_core::prelude::*;
 use ehc_core::world::WorldConfig;
 
 use crate::battery::Battery;
+use crate::config::FaultKind;
 use crate::inner_loop::{GRAVITY_M_S2, InnerLoop, enu_yaw};
 use crate::wind::Wind;
 use crate::world::{SimConfigRes, groups};
@@ -40,10 +41,14 @@ pub struct SimDrone {
     pub distance_flown_m: f32,
     /// The autopilot's own failsafe, once it has taken over (e.g. `link_loss_land`).
     pub failsafe: Option<&'static str>,
-    /// When the autopilot last refused to arm (`[sim.faults] fc_arming_refused`), seconds.
+    /// When the autopilot last refused to arm (`[[sim.faults]]` `arming_refused`), seconds.
     pub arming_refused_at_s: Option<f64>,
-    /// The autopilot has left the companion mode (`[sim.faults] fc_mode_lost_at_s`).
+    /// The autopilot has left the companion mode (`[[sim.faults]]` `mode_switch`).
     pub mode_lost: bool,
+    /// A `battery_sag` window's charge has been taken from the pack.
+    pub sag_applied: bool,
+    /// A motor is out (`motor_failure`): reported once per window.
+    pub motor_out: bool,
 }
 
 /// A refused arming is reported again after this long while a climb is still asked, seconds
@@ -53,6 +58,16 @@ pub const ARMING_RETRY_S: f64 = 5.0;
 /// Descent speed of the autopilot's land-in-place failsafe, m/s (PX4 MPC_LAND_SPEED default 0.7;
 /// a hexacopter of this size lands at 1).
 const FAILSAFE_LAND_SPEED_M_S: f32 = 1.0;
+
+/// Share of the capacity a `battery_sag` fault takes without its own `charge`.
+const DEFAULT_SAG_CHARGE: f32 = 0.3;
+
+/// The wind a `wind_burst` fault adds without its own `wind_m_s`, ENU m/s (a squall from the west).
+const DEFAULT_WIND_BURST_M_S: [f32; 3] = [8.0, 0.0, 0.0];
+
+/// With a motor out the autopilot keeps flying if five still give this thrust-to-weight (hover
+/// needs a margin of control authority above 1); otherwise it lands where it is.
+const MOTOR_OUT_HOLD_THRUST_TO_WEIGHT: f32 = 1.4;
 
 /// The simulated wind field.
 #[derive(Resource, Debug, Clone)]
@@ -87,6 +102,8 @@ pub fn spawn_drone(mut commands: Commands, sim: Res<SimConfigRes>, world: Res<Wo
             failsafe: None,
             arming_refused_at_s: None,
             mode_lost: false,
+            sag_applied: false,
+            motor_out: false,
         },
         RigidBody::Dynamic,
         Collider::cuboid(hx, hy, hz),
@@ -132,9 +149,32 @@ pub fn fly_drone(
     let drone = &mut *drone;
     // A broken companion link: nothing the autonomy says arrives.
     let faults = &sim.0.faults;
-    let link_lost = crate::config::FaultsConfig::active(faults.fc_link_lost_at_s, now);
+    let link_lost = faults.active(FaultKind::FcLink, now).is_some();
+    // A failed cell: the charge it held is gone.
+    if let Some(w) = faults.started(FaultKind::BatterySag, now)
+        && !drone.sag_applied
+    {
+        drone.sag_applied = true;
+        drone.battery.lose_charge(w.charge.unwrap_or(DEFAULT_SAG_CHARGE));
+    }
+    // A motor out: five give 5/6 of the thrust; the autopilot lands unless that still lifts the
+    // drone with a margin.
+    let mut motor_note = None;
+    let motor_out = faults.active(FaultKind::MotorFailure, now).is_some();
+    if motor_out != drone.motor_out {
+        drone.motor_out = motor_out;
+        if motor_out {
+            let five = sim.0.drone.max_thrust_to_weight * 5.0 / 6.0;
+            if five < MOTOR_OUT_HOLD_THRUST_TO_WEIGHT {
+                drone.failsafe.get_or_insert("motor_failure_land");
+            }
+            motor_note =
+                Some(format!("simulated autopilot: a motor stopped; thrust-to-weight {five:.2} on five"));
+        }
+    }
+    let motor_land = drone.failsafe == Some("motor_failure_land");
     // A pilot's mode switch: the autopilot stops listening to the companion.
-    if crate::config::FaultsConfig::active(faults.fc_mode_lost_at_s, now) && !drone.mode_lost {
+    if faults.started(FaultKind::ModeSwitch, now).is_some() && !drone.mode_lost {
         drone.mode_lost = true;
         drone.failsafe.get_or_insert("mode_lost_land");
         report(
@@ -142,7 +182,7 @@ pub fn fly_drone(
             "simulated autopilot: switched out of the companion mode (pilot)".into(),
         );
     }
-    let ignored = link_lost || drone.mode_lost;
+    let ignored = link_lost || drone.mode_lost || motor_land;
     let (latest, sound) = if ignored { (None, None) } else { (latest, sound) };
     if let Some(s) = sound {
         drone.bee_sound_on = s.on;
@@ -159,7 +199,12 @@ pub fn fly_drone(
         drone.command = VelocityCommand::HOLD;
     }
     // Still nothing after the link-loss delay: the autopilot lands where it is.
-    if ignored && drone.command_age_s > sim.0.drone.link_loss_land_after_s && (drone.armed || !drone.landed) {
+    let land_now = motor_land && (drone.armed || !drone.landed);
+    if land_now
+        || (ignored
+            && drone.command_age_s > sim.0.drone.link_loss_land_after_s
+            && (drone.armed || !drone.landed))
+    {
         drone.failsafe.get_or_insert("link_loss_land");
         drone.command = VelocityCommand { up_m_s: -FAILSAFE_LAND_SPEED_M_S, ..VelocityCommand::HOLD };
     }
@@ -175,7 +220,8 @@ pub fn fly_drone(
     } else {
         drone.landed_idle_s = 0.0;
     }
-    if wants_climb && drone.landed && !drone.armed && faults.fc_arming_refused {
+    let refuses = faults.active(FaultKind::ArmingRefused, now).is_some();
+    if wants_climb && drone.landed && !drone.armed && refuses {
         if drone.arming_refused_at_s.is_none_or(|at| now - at >= ARMING_RETRY_S) {
             drone.arming_refused_at_s = Some(now);
             report(
@@ -187,12 +233,16 @@ pub fn fly_drone(
         drone.armed = true;
     }
 
-    let air_velocity = velocity.linear - wind.0.velocity();
+    let burst = faults
+        .active(FaultKind::WindBurst, now)
+        .map_or(Vec3::ZERO, |w| Vec3::from_array(w.wind_m_s.unwrap_or(DEFAULT_WIND_BURST_M_S)));
+    let air_velocity = velocity.linear - wind.0.velocity() - burst;
     let drag = -air_velocity * air_velocity.length() * drone.inner_loop.drag_coefficient();
     let motors_on = drone.armed && !drone.battery.is_empty() && !(drone.landed && !wants_climb);
     if motors_on {
         let act = drone.inner_loop.step(&drone.command, velocity.linear, transform.rotation, dt);
-        drone.thrust_n = act.thrust_n;
+        let most = drone.inner_loop.max_thrust_n() * if motor_out { 5.0 / 6.0 } else { 1.0 };
+        drone.thrust_n = act.thrust_n.min(most);
         velocity.angular = act.angular_velocity;
     } else {
         drone.inner_loop.reset();
@@ -208,6 +258,9 @@ pub fn fly_drone(
     drone.battery.step(thrust, armed, step.dt_s);
     let ground_speed = Vec2::new(velocity.linear.x, velocity.linear.y).length();
     drone.distance_flown_m += ground_speed * dt;
+    if let Some(reason) = motor_note {
+        mission_events.write(MissionEvent { stamp_s: now, kind: "sim_motor_failure".into(), reason });
+    }
 }
 
 /// `Sense`: publish the drone's state as its flight controller reports it.
@@ -217,7 +270,7 @@ pub fn publish_vehicle_state(
     sim: Res<SimConfigRes>,
     mut out: MessageWriter<VehicleState>,
 ) {
-    if crate::config::FaultsConfig::active(sim.0.faults.fc_link_lost_at_s, step.elapsed_s()) {
+    if sim.0.faults.active(FaultKind::FcLink, step.elapsed_s()).is_some() {
         return;
     }
     for (drone, transform, velocity) in &drones {

@@ -20,7 +20,19 @@ pub struct SimDroneGpsPlugin {
     pub rate_hz: f64,
     /// Unix time at the start of the run, seconds (the sentences' UTC time).
     pub start_unix_s: u64,
+    /// The injected faults (`gps_dropout`, `gps_degraded`, `gps_jump`).
+    pub faults: crate::config::FaultsConfig,
 }
+
+/// The HDOP a `gps_degraded` fault reports without its own `hdop`.
+const DEFAULT_DEGRADED_HDOP: f32 = 8.0;
+
+/// The offset of a `gps_jump` fault without its own `offset_m`, ENU metres.
+const DEFAULT_JUMP_M: [f32; 2] = [60.0, 0.0];
+
+/// Horizontal error per unit of HDOP of a degraded receiver, metres (about the user range error
+/// of a single-frequency receiver).
+const ERROR_PER_HDOP_M: f32 = 1.0;
 
 #[derive(Resource)]
 struct DroneGps {
@@ -29,6 +41,7 @@ struct DroneGps {
     next_s: f64,
     start_unix_s: u64,
     rng: ChaCha8Rng,
+    faults: crate::config::FaultsConfig,
 }
 
 impl Plugin for SimDroneGpsPlugin {
@@ -42,6 +55,7 @@ impl Plugin for SimDroneGpsPlugin {
             next_s: 0.0,
             start_unix_s: self.start_unix_s,
             rng: seeds.stream("sim.drone_gps"),
+            faults: self.faults.clone(),
         })
         .add_systems(FixedUpdate, emit_gga.in_set(SimSystems::PublishSensors));
     }
@@ -61,15 +75,28 @@ fn emit_gga(
     }
     let gps = &mut *gps;
     gps.next_s += gps.period_s;
-    let measured = gps.receiver.measure(truth.drone.position_m, now, &mut gps.rng);
+    use crate::config::FaultKind;
+    use rand_distr::{Distribution, Normal};
+    let mut measured = gps.receiver.measure(truth.drone.position_m, now, &mut gps.rng);
+    let mut hdop = gps.receiver.hdop();
+    if gps.faults.active(FaultKind::GpsDropout, now).is_some() {
+        measured = None;
+    }
+    if let Some(w) = gps.faults.active(FaultKind::GpsDegraded, now) {
+        let degraded = w.hdop.unwrap_or(DEFAULT_DEGRADED_HDOP).max(hdop);
+        let extra = ((degraded * degraded - hdop * hdop).max(0.0)).sqrt() * ERROR_PER_HDOP_M;
+        if let (Some(p), Ok(n)) = (measured.as_mut(), Normal::new(0.0, extra)) {
+            p.x += n.sample(&mut gps.rng);
+            p.y += n.sample(&mut gps.rng);
+        }
+        hdop = degraded;
+    }
+    if let (Some(w), Some(p)) = (gps.faults.active(FaultKind::GpsJump, now), measured.as_mut()) {
+        let [e, n] = w.offset_m.unwrap_or(DEFAULT_JUMP_M);
+        *p += Vec3::new(e, n, 0.0);
+    }
     let frame = EnuFrame::cached(&mut frame_cache, &world.base);
-    let text = gga_sentence(
-        measured,
-        frame,
-        gps.start_unix_s as f64 + now,
-        gps.receiver.hdop(),
-        gps.receiver.satellites(),
-    );
+    let text = gga_sentence(measured, frame, gps.start_unix_s as f64 + now, hdop, gps.receiver.satellites());
     out.write(NmeaSentence { source: GpsSource::Drone, stamp_s: now, text });
 }
 

@@ -16,8 +16,9 @@
 //!
 //! World frame: ENU, metres (x east, y north, z up); rapier's gravity is set along −z.
 //!
-//! Failures can be injected at set times (`[sim.faults]`: the collars' radio, the camera, the
-//! link to the flight controller, whose autopilot then holds and lands in place).
+//! Failures are injected in windows of time (`[[sim.faults]]`, [`config::FaultWindow`]: the
+//! collars' radio, the base's serial line, the camera, the link to the flight controller and its
+//! mode switch, arming refusals, the drone's GPS, a motor, the battery, the wind).
 //!
 //! # Reads
 //! `VelocityCommand`, `SoundCommand` (in `Act`), `CameraCommand` (the camera's power); resources [`SimConfigRes`],
@@ -140,6 +141,7 @@ impl Plugin for SimPlugin {
                 receiver: self.sim.drone_gps.receiver.clone(),
                 rate_hz: self.sim.drone_gps.rate_hz,
                 start_unix_s: self.sim.start_unix_s,
+                faults: self.sim.faults.clone(),
             })
             .add_systems(
                 Startup,

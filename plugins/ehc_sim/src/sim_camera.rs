@@ -6,7 +6,7 @@
 //! It inserts the camera's `CameraGeometry` for the autonomy, follows `CameraCommand` (on until
 //! told otherwise; off: nothing is published) and `GimbalCommand` (the gimbal slews toward the
 //! pitch asked at [`GIMBAL_SLEW_DEG_S`], within [`GIMBAL_PITCH_RANGE_DEG`]; the geometry follows),
-//! and stops for good at `[sim.faults] camera_lost_at_s`.
+//! and publishes nothing inside a `camera` fault window (`[[sim.faults]]`).
 use std::sync::Arc;
 
 use bevy::prelude::*;
@@ -14,7 +14,7 @@ use bevy_rapier3d::prelude::Velocity;
 use ehc_core::prelude::*;
 
 use crate::camera::{CameraConfig, CameraOutput, CameraPose, Lighting, PinholeCamera};
-use crate::config::FaultsConfig;
+use crate::config::FaultKind;
 use crate::drone::SimDrone;
 use crate::elephants::Elephant;
 use crate::render::{ElephantPose, GaitTracker, GtBox, Scene, SceneRenderer};
@@ -128,7 +128,7 @@ fn publish_camera_frame(
             geometry.gimbal_pitch_deg = pitch;
         }
     }
-    let failed = FaultsConfig::active(sim.0.faults.camera_lost_at_s, step.elapsed_s());
+    let failed = sim.0.faults.active(FaultKind::Camera, step.elapsed_s()).is_some();
     if !step.index.is_multiple_of(camera.steps_per_frame) || !camera.powered || failed {
         return;
     }

@@ -120,6 +120,8 @@ pub struct TagFixReport {
     pub satellites: u8,
     /// Bank voltage as the collar measures it, mV.
     pub battery_mv: u16,
+    /// The latest beacon check heard the ground base (the report's wake state).
+    pub hears_beacon: bool,
 }
 
 /// One collar.
@@ -227,6 +229,7 @@ impl TagDevice {
             hdop: self.gps.hdop(),
             satellites: self.gps.satellites(),
             battery_mv: self.battery_mv(&config.power),
+            hears_beacon: now_s - self.last_beacon_s <= f64::from(config.beacon_interval_s),
         })
     }
 

@@ -36,8 +36,8 @@ pub struct SimTagsPlugin {
     pub keys: Vec<(u16, TagKey)>,
     /// Unix time at the start of the run, seconds (the collars' GPS time).
     pub start_unix_s: u64,
-    /// The link fails at this time (`[sim.faults] radio_lost_at_s`).
-    pub radio_lost_at_s: Option<f64>,
+    /// The injected faults (`[[sim.faults]]`: `collar_radio`, `serial_disconnect`).
+    pub faults: crate::config::FaultsConfig,
 }
 
 /// One collar on one elephant.
@@ -69,7 +69,9 @@ pub struct SimTags {
     pub sent: u64,
     /// Packets delivered.
     pub delivered: u64,
-    radio_lost_at_s: Option<f64>,
+    faults: crate::config::FaultsConfig,
+    /// The base's serial line was unplugged in the latest step.
+    serial_was_down: bool,
 }
 
 impl Plugin for SimTagsPlugin {
@@ -87,7 +89,8 @@ impl Plugin for SimTagsPlugin {
             rng: seeds.stream("sim.tags"),
             sent: 0,
             delivered: 0,
-            radio_lost_at_s: self.radio_lost_at_s,
+            faults: self.faults.clone(),
+            serial_was_down: false,
         })
         .add_systems(FixedUpdate, run_collars.in_set(SimSystems::PublishSensors));
     }
@@ -158,13 +161,23 @@ fn run_collars(
         }
     }
     let due = tags.in_flight.partition_point(|(t, _)| *t <= now);
-    if crate::config::FaultsConfig::active(tags.radio_lost_at_s, now) {
-        // The link is down: what was on the way is lost.
+    use crate::config::FaultKind;
+    let radio_down = tags.faults.active(FaultKind::CollarRadio, now).is_some();
+    let serial_down = tags.faults.active(FaultKind::SerialDisconnect, now).is_some();
+    if radio_down || serial_down {
+        // The link (or the base's serial line) is down: what was on the way is lost.
         tags.in_flight.drain(..due);
+        tags.serial_was_down |= serial_down;
         return;
     }
-    for (at, bytes) in tags.in_flight.drain(..due) {
-        tags.delivered += 1;
+    let cut_first = std::mem::take(&mut tags.serial_was_down);
+    for (i, (at, mut bytes)) in tags.in_flight.drain(..due).enumerate() {
+        if cut_first && i == 0 {
+            // Plugged back in mid-frame: the line carries the frame's second half only.
+            bytes.drain(..bytes.len() / 2);
+        } else {
+            tags.delivered += 1;
+        }
         out.write(RadioBytes { stamp_s: at, bytes });
     }
 }
@@ -193,6 +206,6 @@ fn payload_of(tag_id: u16, r: &TagFixReport, frame: &EnuFrame, start_unix_s: u64
         satellites: if r.position_m.is_some() { r.satellites } else { 0 },
         fix,
         battery_mv: r.battery_mv,
-        wake: WakeState::Awake,
+        wake: if r.hears_beacon { WakeState::Awake } else { WakeState::Asleep },
     }
 }

@@ -491,7 +491,8 @@ mod tests {
 
     #[derive(Debug)]
     enum PayloadCase {
-        /// A sealed payload changed after sealing: never accepted.
+        /// A sealed payload changed after sealing: accepted exactly when the change rebuilt a
+        /// genuine sealed payload (the mutations splice in corpus bytes, so it can).
         Changed { original: Vec<u8>, bytes: Vec<u8> },
         /// A body changed, then correctly signed: reaches the field checks.
         Resigned(Vec<u8>),
@@ -499,12 +500,43 @@ mod tests {
         Noise(Vec<u8>),
     }
 
+    /// The oracle of a changed payload: accepted if and only if the bytes are one of the genuine
+    /// sealed payloads (`genuine`: every payload sealed under the key, i.e. the corpus), whether
+    /// or not they are the ones the change started from.
+    fn check_changed(bytes: &[u8], genuine: &HashSet<Vec<u8>>) -> Result<TagPayload, PayloadError> {
+        let r = check_payload(bytes, &key(1));
+        assert_eq!(r.is_ok(), genuine.contains(bytes), "{r:?}");
+        r
+    }
+
+    fn payload_corpus() -> Vec<Vec<u8>> {
+        let mut runner = TestRunner::deterministic();
+        (0..500).map(|_| sample(&mut runner, tag_payload()).seal(&key(1)).to_vec()).collect()
+    }
+
+    /// A truncation followed by a splice of corpus bytes can rebuild another genuine payload:
+    /// the authenticator rightly accepts it, and so must the oracle; any other change is refused.
+    #[test]
+    fn a_change_that_rebuilds_another_genuine_payload_is_accepted_and_no_other() {
+        let corpus = payload_corpus();
+        let genuine: HashSet<Vec<u8>> = corpus.iter().cloned().collect();
+        let (original, other) = (&corpus[0], &corpus[1]);
+        assert_ne!(original, other);
+        // Truncate the original to nothing, splice in all of another corpus member.
+        let mut bytes = original.clone();
+        bytes.truncate(0);
+        bytes.extend_from_slice(other);
+        assert!(check_changed(&bytes, &genuine).is_ok());
+        // One bit off it is not genuine, and is refused.
+        bytes[5] ^= 1;
+        assert!(check_changed(&bytes, &genuine).is_err());
+    }
+
     /// Mutated sealed payloads, re-signed mutated bodies and noise through [`check_payload`].
     #[test]
     fn mutated_and_random_payloads_are_never_accepted_unless_genuine() {
-        let mut runner = TestRunner::deterministic();
-        let corpus: Vec<Vec<u8>> =
-            (0..500).map(|_| sample(&mut runner, tag_payload()).seal(&key(1)).to_vec()).collect();
+        let corpus = payload_corpus();
+        let genuine: HashSet<Vec<u8>> = corpus.iter().cloned().collect();
         let mut outcomes: BTreeMap<String, u64> = BTreeMap::new();
         run(
             "tag payloads",
@@ -540,8 +572,9 @@ mod tests {
             |case| {
                 let r = match case {
                     PayloadCase::Changed { original, bytes } => {
-                        let r = check_payload(bytes, &key(1));
-                        assert_eq!(r.is_ok(), bytes == original, "{r:?}");
+                        let r = check_changed(bytes, &genuine);
+                        // The unchanged original is genuine by construction.
+                        assert!(bytes != original || r.is_ok());
                         r
                     }
                     PayloadCase::Resigned(bytes) | PayloadCase::Noise(bytes) => check_payload(bytes, &key(1)),

@@ -130,6 +130,7 @@ impl ImageSequence {
         }
         let unreadable = |reason: String| SequenceError::Unreadable { path: path.clone(), reason };
         let name = path.to_str().ok_or_else(|| unreadable("the path is not UTF-8".into()))?;
+        ehc_core::limits::check_image_pixels(&path).map_err(|e| unreadable(e.to_string()))?;
         self.bgr = imgcodecs::imread(name, imgcodecs::IMREAD_COLOR).map_err(|e| unreadable(e.to_string()))?;
         if self.bgr.empty() || self.bgr.channels() != 3 {
             return Err(unreadable("OpenCV decoded no image".into()));
