@@ -15,6 +15,8 @@
 //! * [`logging`] — the CLI's `log` backend (stderr, `EHC_LOG`).
 //! * [`detect`] — `ehc detect` and `ehc bench detector`: the real network on an image or video.
 //! * [`render`] — `ehc render`: the simulated camera's frames and ground truth, MOTChallenge layout.
+//! * [`detector_eval`] — `ehc detector-eval`: the real detector on labelled images, by box size,
+//!   and the `[detector.simulated]` overlay fitted to it.
 //! * [`replay`] — `ehc replay`: the real detector and the tracker on recorded footage, at full speed.
 //! * [`run`] — [`run::Simulation`] (step it yourself, as tests do) and [`run::run_scenario`].
 //! * [`track`] — `ehc track --images`: the flow + association pipeline on an image sequence
@@ -23,6 +25,7 @@ pub mod app;
 pub mod campaign;
 pub mod config;
 pub mod detect;
+pub mod detector_eval;
 pub mod hardware;
 pub mod logging;
 pub mod plot;

@@ -110,6 +110,35 @@ enum Command {
         #[arg(long, value_name = "RESULT.txt")]
         out: PathBuf,
     },
+    /// Measure the real detector on labelled images (CSV image,x,y,w,h): recall and precision by
+    /// box size at IoU 0.5 and 0.3, the score histogram, plots, and a fitted [detector.simulated]
+    /// overlay (eval.csv, recall_by_size.png, scores.png, simulated_overlay.toml in --out).
+    DetectorEval {
+        /// Folder of the images
+        #[arg(long, value_name = "DIR")]
+        images: PathBuf,
+        /// Ground-truth boxes, one `image,x,y,w,h` line each (image pixels)
+        #[arg(long, value_name = "CSV")]
+        boxes: PathBuf,
+        /// How each image is covered
+        #[arg(long, value_enum, default_value_t = ehc::detect::DetectPass::AllTiles)]
+        pass: ehc::detect::DetectPass,
+        /// With --pass grid: the tiles' side, pixels
+        #[arg(long, value_name = "PX", default_value_t = 300)]
+        grid_tile_px: u32,
+        /// Resize every image to WIDTHxHEIGHT first (e.g. 1280x720)
+        #[arg(long, value_name = "WxH", value_parser = parse_size)]
+        size: Option<(u32, u32)>,
+        /// The view the overlay is for: ground_photo | oblique_aerial | nadir_survey
+        #[arg(long, default_value = "oblique_aerial")]
+        view: String,
+        /// Output directory (created if missing)
+        #[arg(long, value_name = "DIR", default_value = "out/detector-eval")]
+        out: PathBuf,
+        /// Configuration to read `[detector]` from [default: configs/default.toml]
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+    },
     /// Run the real detector (SSD on ONNX Runtime) on an image or a video; write the annotated
     /// image/video and the detections in MOTChallenge det format.
     Detect {
@@ -449,6 +478,17 @@ fn run(cli: Cli) -> Result<()> {
                 results.iter().map(|r| r.id).collect::<std::collections::BTreeSet<_>>().len(),
                 out.display()
             );
+            Ok(())
+        }
+        Command::DetectorEval { images, boxes, pass, grid_tile_px, size, view, out, config } => {
+            let cfg = load(&config.unwrap_or_else(default_config_path), None)?;
+            let view = ehc_detector::simulated::View::from_name(&view).ok_or_else(|| {
+                anyhow::anyhow!("--view {view}: expected ground_photo, oblique_aerial or nadir_survey")
+            })?;
+            let options =
+                ehc::detector_eval::EvalOptions { images, boxes, pass, grid_tile_px, size, view, out };
+            let summary = ehc::detector_eval::detector_eval(&cfg.detector, &options)?;
+            ehc::detector_eval::print_summary(&summary, &options);
             Ok(())
         }
         Command::Detect { image, video, out, pass, grid_tile_px, max_frames, config } => {

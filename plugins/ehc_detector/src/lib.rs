@@ -63,6 +63,7 @@
 //! `DetectorPlugin::onnx(config)?`, which fails with a clear
 //! [`DetectorError`] when the runtime library, the model or the labels are missing or wrong.
 
+pub mod calibration_fit;
 pub mod config;
 pub mod detector;
 pub mod error;

@@ -87,6 +87,11 @@ impl View {
     /// Every view, in the calibration's order.
     pub const ALL: [View; 3] = [View::GroundPhoto, View::ObliqueAerial, View::NadirSurvey];
 
+    /// The view of a calibration name (`ground_photo`, `oblique_aerial`, `nadir_survey`).
+    pub fn from_name(name: &str) -> Option<View> {
+        View::ALL.into_iter().find(|v| v.name() == name)
+    }
+
     /// The calibration's name of the view.
     pub fn name(self) -> &'static str {
         match self {
