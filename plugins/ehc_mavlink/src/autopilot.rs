@@ -808,7 +808,8 @@ impl AutopilotLink {
                 (ATTITUDE_DATA::ID, fast_us),
                 (SYS_STATUS_DATA::ID, 1e6),
                 (BATTERY_STATUS_DATA::ID, 1e6),
-                (EXTENDED_SYS_STATE_DATA::ID, 1e6),
+                // The landed state gates the ArduPilot takeoff's end: as fast as the position.
+                (EXTENDED_SYS_STATE_DATA::ID, fast_us),
                 (GPS_RAW_INT_DATA::ID, 1e6),
                 (HOME_POSITION_DATA::ID, 1e6),
             ] {

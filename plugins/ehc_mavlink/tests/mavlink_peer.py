@@ -46,8 +46,8 @@ PX4 (v1.14, docs "Offboard Mode", parameter reference):
   `MPC_ACC_UP_MAX` 4 m/s².
 * Integer parameters are sent bytewise in the float (PARAM_ENCODE_BYTEWISE).
 
-Both: HEARTBEAT, SYS_STATUS, EXTENDED_SYS_STATE, GPS_RAW_INT at 1 Hz; GLOBAL_POSITION_INT and
-ATTITUDE at 10 Hz; a COMMAND_ACK for every COMMAND_LONG; PARAM_VALUE for PARAM_REQUEST_READ.
+Both: HEARTBEAT, SYS_STATUS, GPS_RAW_INT at 1 Hz; EXTENDED_SYS_STATE at 1 Hz or the interval
+asked by MAV_CMD_SET_MESSAGE_INTERVAL; GLOBAL_POSITION_INT and ATTITUDE at 10 Hz; a COMMAND_ACK for every COMMAND_LONG; PARAM_VALUE for PARAM_REQUEST_READ.
 
 Options: `--origin-after S` (the EKF origin and 3-D fix come S s after start), `--battery-after
 S` (the first SYS_STATUS then), `--param NAME=VALUE` (override the profile's parameters),
@@ -80,6 +80,7 @@ PX4_SUB_LOITER, PX4_SUB_RTL, PX4_SUB_LAND = 3, 5, 6
 ARDUCOPTER_GUIDED, ARDUCOPTER_RTL, ARDUCOPTER_LAND = 4, 6, 9  # ArduCopter mode.h
 HEADING_DEG = 30.0
 HOME_AMSL_M = 150.0
+EXTENDED_SYS_STATE_ID = 245
 
 INT, FLOAT = mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_REAL32
 # Defaults of the parameters each profile uses (ArduCopter 4.5 / PX4 1.14 parameter references).
@@ -163,7 +164,8 @@ def main():
     heartbeats = []
     params_requested = []
     arm_drops = args.drop_arm_acks
-    next_fast = next_slow = next_trajectory = 0.0
+    next_fast = next_slow = next_trajectory = next_landed_state = 0.0
+    landed_state_period = [1.0]
     last_step = now()
     last_heartbeat_sent = None
     silent = False
@@ -201,6 +203,9 @@ def main():
                "target": [m.target_system, m.target_component], "result": None}
         commands.append(rec)
         result = mavlink.MAV_RESULT_ACCEPTED
+        if m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL and int(m.param1) == EXTENDED_SYS_STATE_ID:
+            # Honoured for the landed state (both autopilots stream at requested intervals).
+            landed_state_period[0] = max(0.02, m.param2 * 1e-6) if m.param2 > 0 else 1.0
         if m.command == mavlink.MAV_CMD_DO_SET_MODE:
             if px4:
                 recent = [s for s in setpoints if t - s["t"] <= 1.5]
@@ -458,6 +463,15 @@ def main():
             yaw = math.radians(st["heading_deg"])
             mav.attitude_send(boot_ms, 0.05, -0.1, yaw if yaw <= math.pi else yaw - 2 * math.pi, 0.0, 0.0,
                               st["yaw_rate"] if args.fly_yaw else 0.0)
+        if t >= next_landed_state:
+            next_landed_state = t + landed_state_period[0]
+            if st["land_complete"]:
+                landed = mavlink.MAV_LANDED_STATE_ON_GROUND
+            elif not px4 and st["submode"] == "takeoff" and not st["takeoff_reached"]:
+                landed = mavlink.MAV_LANDED_STATE_TAKEOFF
+            else:
+                landed = mavlink.MAV_LANDED_STATE_IN_AIR
+            mav.extended_sys_state_send(mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
         if t >= next_slow:
             next_slow = t + 1.0
             base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -468,13 +482,6 @@ def main():
             last_heartbeat_sent = t
             if t >= args.battery_after:
                 mav.sys_status_send(0, 0, 0, 250, 24100, 1520, 87, 0, 0, 0, 0, 0, 0)
-            if st["land_complete"]:
-                landed = mavlink.MAV_LANDED_STATE_ON_GROUND
-            elif not px4 and st["submode"] == "takeoff" and not st["takeoff_reached"]:
-                landed = mavlink.MAV_LANDED_STATE_TAKEOFF
-            else:
-                landed = mavlink.MAV_LANDED_STATE_IN_AIR
-            mav.extended_sys_state_send(mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
             fix = mavlink.GPS_FIX_TYPE_3D_FIX if has_origin else mavlink.GPS_FIX_TYPE_NO_FIX
             mav.gps_raw_int_send(boot_ms * 1000, fix, int(lat * 1e7) if has_origin else 0,
                                  int(lon * 1e7) if has_origin else 0, int(HOME_AMSL_M * 1000), 90, 120, 0, 0,

@@ -269,12 +269,13 @@ fn ardupilot_takes_off_with_no_setpoint_from_the_takeoff_command_until_airborne_
     let (mut app, port) = ehc_app(&cfg);
     // The peer ignores the first arm command, so ehc must resend it.
     let peer = Peer::start(port, "ardupilot", &["--drop-arm-acks", "1"]);
-    run_until(&mut app, "airborne and flying forward", |w| {
-        w.resource::<Seen>()
-            .states
-            .iter()
-            .any(|s| s.armed && s.position_m.z > 1.5 && s.velocity_m_s.truncate().length() > 2.0)
-    });
+    // The peer flies (2, 0.5) m/s body at heading 30°, so in ENU east = 2 sin 30° + 0.5 cos 30°
+    // = 1.433, north = 2 cos 30° − 0.5 sin 30° = 1.482: wait until ehc reads it back.
+    let flying = Vec2::new(1.433, 1.482);
+    let settled = move |s: &VehicleState| {
+        s.armed && s.position_m.z > 1.5 && (s.velocity_m_s.truncate() - flying).length() < 0.05
+    };
+    run_until(&mut app, "airborne and flying forward", |w| w.resource::<Seen>().states.iter().any(settled));
     peer.go_silent();
     run_until(&mut app, "fc_link_lost, in the status too", |w| {
         has_event(w, "fc_link_lost") && !w.resource::<MavlinkStatus>().connected
@@ -348,11 +349,8 @@ fn ardupilot_takes_off_with_no_setpoint_from_the_takeoff_command_until_airborne_
     assert!(climbs > 10, "the climb was streamed before arming: {climbs}");
     assert_eq!(r["final"]["armed"], true);
 
-    // What ehc decoded from pymavlink: the peer flies (2, 0.5) m/s body at heading 30°, so in
-    // ENU east = 2 sin 30° + 0.5 cos 30° = 1.433, north = 2 cos 30° − 0.5 sin 30° = 1.482.
-    let moving =
-        seen.states.iter().rev().find(|s| s.velocity_m_s.truncate().length() > 2.0).expect("flying states");
-    assert!((moving.velocity_m_s.truncate() - Vec2::new(1.433, 1.482)).length() < 0.05, "{moving:?}");
+    // What ehc decoded from pymavlink: the velocity (awaited above), heading, position, battery.
+    let moving = *seen.states.iter().find(|s| settled(s)).unwrap();
     assert!((moving.heading_rad - 30f32.to_radians()).abs() < 1e-4);
     assert!(moving.armed && !moving.landed);
     assert!(

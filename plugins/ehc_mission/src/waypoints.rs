@@ -296,9 +296,12 @@ mod tests {
         }
         let seen = &app.world().resource::<Seen>().0;
         let at = |k: &str| seen.iter().find(|e| e.1 == k).unwrap_or_else(|| panic!("no {k} in {seen:?}")).0;
-        let held = at("hold_done") - at("waypoint_reached");
+        // The next waypoint is where the drone holds: reached as the hold ends.
+        let reached: Vec<f64> = seen.iter().filter(|e| e.1 == "waypoint_reached").map(|e| e.0).collect();
+        assert_eq!(reached.len(), 2, "{seen:?}");
+        let held = reached[1] - reached[0];
         assert!((held - 3.0).abs() <= 0.11, "a 3 s hold lasted {held:.2} s");
-        assert_eq!(seen.iter().filter(|e| e.1 == "waypoint_reached").count(), 2, "{seen:?}");
+        assert!((at("hold_done") - reached[1]).abs() < 0.2, "{seen:?}");
     }
 
     /// A point-mass "vehicle" that flies the commands exactly: the guidance alone must converge.

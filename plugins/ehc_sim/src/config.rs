@@ -111,12 +111,13 @@ pub enum SimAutopilot {
     Ideal,
     /// ArduCopter in GUIDED: its own takeoff to `takeoff_altitude_m` first (the MAVLink backend
     /// sends NAV_TAKEOFF and no setpoint until airborne) at `WPNAV_SPEED_UP` 2.5 m/s after
-    /// `MOT_SPOOL_TIME` 0.5 s; climb ≤ 2.5 m/s, descent ≤ `WPNAV_SPEED_DN` 1.5 m/s, the velocity
-    /// target changing at ≤ `WPNAV_ACCEL` 2.5 m/s² (horizontal), `WPNAV_ACCEL_Z` 1 m/s²
-    /// (vertical); `DISARM_DELAY` 10 s after landing.
+    /// `MOT_SPOOL_TIME` 0.5 s, braking to stop at the height; climb ≤ 2.5 m/s, descent ≤
+    /// `WPNAV_SPEED_DN` 1.5 m/s, the velocity target changing at ≤ `WPNAV_ACCEL` 2.5 m/s²
+    /// (horizontal, fed forward) and a climb's at ≤ `WPNAV_ACCEL_Z` 1 m/s²; `DISARM_DELAY` 10 s
+    /// after landing.
     Ardupilot,
     /// PX4 in OFFBOARD: climb ≤ `MPC_Z_VEL_MAX_UP` 3 m/s, descent ≤ `MPC_Z_VEL_MAX_DN` 1.5 m/s,
-    /// the target changing at ≤ `MPC_ACC_HOR` 3 m/s², `MPC_ACC_UP_MAX` 4 m/s²;
+    /// the target changing at ≤ `MPC_ACC_HOR` 3 m/s² and a climb's at ≤ `MPC_ACC_UP_MAX` 4 m/s²;
     /// `COM_DISARM_LAND` 2 s after landing.
     Px4,
 }

@@ -176,7 +176,11 @@ pub fn fly_drone(
         if !drone.armed || height >= sim.0.drone.takeoff_altitude_m {
             drone.own_takeoff_since = None;
         } else {
-            drone.command = VelocityCommand { up_m_s: rate, ..VelocityCommand::HOLD };
+            // Braking at the vertical acceleration limit to stop at the height.
+            let brake = rules.max_target_accel_m_s2.map_or(f32::INFINITY, |(_, vertical)| {
+                (2.0 * vertical * (sim.0.drone.takeoff_altitude_m - height).max(0.0)).sqrt()
+            });
+            drone.command = VelocityCommand { up_m_s: rate.min(brake).max(0.2), ..VelocityCommand::HOLD };
             spooling = now - since < f64::from(spool);
         }
     }

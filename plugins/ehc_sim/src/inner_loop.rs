@@ -109,12 +109,20 @@ impl InnerLoop {
         let yaw = enu_yaw(attitude);
         let mut wanted = self.setpoint_enu(cmd, yaw);
         // The autopilot's own shaping: the target moves toward the setpoint at its acceleration
-        // limits (from the vehicle's velocity when control starts).
+        // limits (from the vehicle's velocity when control starts), and the target's horizontal
+        // acceleration is fed forward (as ArduPilot's and PX4's position controllers do), so the
+        // vehicle follows the shaped target closely.
+        let mut feed_forward = Vec3::ZERO;
         if let Some((horizontal, vertical)) = self.dynamics.max_target_accel_m_s2 {
-            let from = self.target.unwrap_or(velocity);
+            // (A bounce off the ground is not a climb to keep.)
+            let from = self.target.unwrap_or(Vec3::new(velocity.x, velocity.y, velocity.z.min(0.0)));
             let step = wanted - from;
             let h = Vec3::new(step.x, step.y, 0.0).clamp_length_max(horizontal * dt_s);
-            wanted = from + h + Vec3::Z * step.z.clamp(-vertical * dt_s, vertical * dt_s);
+            // Vertically only a climb is shaped: a descent onto the ground must not be held off
+            // it by a target still braking (the landing detector needs the vehicle down).
+            let dz = if step.z > 0.0 { step.z.min(vertical * dt_s) } else { step.z };
+            wanted = from + h + Vec3::Z * dz;
+            feed_forward = h / dt_s.max(1e-3);
         }
         self.target = Some(wanted);
         let error = wanted - velocity;
@@ -135,7 +143,10 @@ impl InnerLoop {
             self.integral *= (-dt_s / INTEGRAL_BLEED_S).exp();
         }
         let drag = velocity * velocity.length() * self.drag_coefficient() / c.mass_kg;
-        let mut accel = error / c.velocity_time_constant_s + self.integral * c.velocity_integral_gain + drag;
+        let mut accel = error / c.velocity_time_constant_s
+            + self.integral * c.velocity_integral_gain
+            + drag
+            + feed_forward;
         let horizontal = Vec3::new(accel.x, accel.y, 0.0).clamp_length_max(a_horizontal_max);
         let a_up_max = GRAVITY_M_S2 * (c.max_thrust_to_weight * tilt_max.cos() - 1.0);
         accel = Vec3::new(horizontal.x, horizontal.y, accel.z.clamp(-0.7 * GRAVITY_M_S2, a_up_max));
