@@ -55,7 +55,7 @@ S` (the first SYS_STATUS then), `--param NAME=VALUE` (override the profile's par
 `--disarm-in-takeoff S` (it disarms S s into a takeoff), `--silent-after S` / `--silent-file
 PATH` (from then on, or once the file exists, it sends nothing — a dead link — but keeps
 recording), `--stop-file PATH` / `--exit-on EVENT` (it ends once the file exists or the event
-has happened), `--drop-arm-acks N`, `--fly-yaw` (the
+has happened, `--exit-on-delay S` after it), `--drop-arm-acks N`, `--fly-yaw` (the
 heading follows the setpoints' yaw rate, else it stays at 30°), `--exit-after-landing S` (ends S
 s after it disarmed on the ground following a flight), `--home LAT,LON`.
 
@@ -121,6 +121,7 @@ def main():
     ap.add_argument("--silent-file", default=None, help="stop sending once this file exists")
     ap.add_argument("--stop-file", default=None, help="end (and report) once this file exists")
     ap.add_argument("--exit-on", default=None, help="end (and report) once this event has happened")
+    ap.add_argument("--exit-on-delay", type=float, default=0.0, help="... this many seconds after it")
     ap.add_argument("--drop-arm-acks", type=int, default=0, help="ignore the first N arm commands (no ACK)")
     ap.add_argument("--fly-yaw", action="store_true", help="integrate the setpoints' yaw rate")
     ap.add_argument("--exit-after-landing", type=float, default=None, help="end S s after landing")
@@ -286,7 +287,7 @@ def main():
             if not silent and args.silent_file and os.path.exists(args.silent_file):
                 silent = True
                 args.silent_after = t
-        if args.exit_on and any(e["what"] == args.exit_on for e in events):
+        if args.exit_on and any(e["what"] == args.exit_on and t - e["t"] >= args.exit_on_delay for e in events):
             break
         silent = silent or (args.silent_after is not None and t >= args.silent_after)
         msg = conn.recv_match(blocking=True, timeout=0.005)

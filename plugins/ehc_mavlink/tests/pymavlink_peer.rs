@@ -345,8 +345,9 @@ fn ardupilot_takes_off_with_no_setpoint_from_the_takeoff_command_until_airborne_
         (Some(2.0), Some(0.5), Some(0.0))
     );
     assert!((last["yaw_rate"].as_f64().unwrap() - 0.1).abs() < 1e-6);
-    let climbs = all.iter().filter(|s| s["vz"] == -1.0).count();
-    assert!(climbs > 10, "the climb was streamed before arming: {climbs}");
+    // The climb that asked for arming was streamed before the takeoff command, none during it.
+    let climbs: Vec<f64> = all.iter().filter(|s| s["vz"] == -1.0).map(|s| s["t"].as_f64().unwrap()).collect();
+    assert!(!climbs.is_empty() && climbs[0] < sent, "{climbs:?}");
     assert_eq!(r["final"]["armed"], true);
 
     // What ehc decoded from pymavlink: the velocity (awaited above), heading, position, battery.
@@ -508,8 +509,15 @@ fn failsafe_parameters_are_read_at_start_and_the_unsafe_ones_named() {
     assert!(reasons(seen, "fc_params_read")[0].contains("COM_OF_LOSS_T = 1"));
 }
 
-/// Why 7, the GCS failsafe: with SYSID_MYGCS = ehc's system id and FS_GCS_ENABLE = 1, ehc's
-/// death in flight is an RTL FS_GCS_TIMEOUT later (the peer's model of ArduCopter).
+/// Flies until the ArduPilot takeoff is done and the stream flies the vehicle forward.
+fn flying_forward(w: &World) -> bool {
+    has_event(w, "fc_airborne")
+        && w.resource::<Seen>().states.iter().any(|s| s.velocity_m_s.truncate().length() > 1.0)
+}
+
+/// Why 7, what a dead ehc leaves: GUIDED flies the last velocity for GUID_TIMEOUT, then hovers,
+/// still in GUIDED; with SYSID_MYGCS = ehc's system id and FS_GCS_ENABLE = 1 it is an RTL
+/// FS_GCS_TIMEOUT after ehc's last heartbeat (the peer's model of ArduCopter).
 #[test]
 fn with_sysid_mygcs_set_a_dead_ehc_is_an_rtl() {
     let (mut app, port) = ehc_app(&cfg());
@@ -518,9 +526,16 @@ fn with_sysid_mygcs_set_a_dead_ehc_is_an_rtl() {
         "ardupilot",
         &["--param", "SYSID_MYGCS=1", "--param", "FS_GCS_ENABLE=1", "--exit-on", "gcs_failsafe"],
     );
-    run_until(&mut app, "airborne", airborne);
+    run_until(&mut app, "flying forward", flying_forward);
     drop(app);
     let r = peer.wait_exit();
+    let last_sp = r["setpoints"]["last_t"].as_f64().unwrap();
+    let timeout = peer_event_t(&r, "setpoint_timeout").expect("GUID_TIMEOUT");
+    assert!(
+        (3.0..3.5).contains(&(timeout - last_sp)),
+        "hover {:.2} s after the last setpoint",
+        timeout - last_sp
+    );
     let fs = peer_events(&r, "gcs_failsafe");
     assert_eq!(fs.len(), 1, "{}", r["events"]);
     let silent = fs[0]["silent_s"].as_f64().unwrap();
@@ -529,6 +544,25 @@ fn with_sysid_mygcs_set_a_dead_ehc_is_an_rtl() {
         "RTL after {silent:.1} s without ehc's heartbeat (FS_GCS_TIMEOUT 5 s)"
     );
     assert_eq!(peer_events(&r, "mode").last().unwrap()["custom_mode"], 6, "RTL");
+}
+
+/// Why 7, the default: SYSID_MYGCS = 255 is not ehc, so even with FS_GCS_ENABLE = 1 the GCS
+/// failsafe never fires; the vehicle hovers in GUIDED (watched to 4 s past GUID_TIMEOUT, beyond
+/// FS_GCS_TIMEOUT after ehc's last heartbeat).
+#[test]
+fn without_sysid_mygcs_a_dead_ehc_leaves_the_vehicle_hovering_in_guided() {
+    let (mut app, port) = ehc_app(&cfg());
+    let peer = Peer::start(
+        port,
+        "ardupilot",
+        &["--param", "FS_GCS_ENABLE=1", "--exit-on", "setpoint_timeout", "--exit-on-delay", "4"],
+    );
+    run_until(&mut app, "flying forward", flying_forward);
+    drop(app);
+    let r = peer.wait_exit();
+    assert!(peer_events(&r, "gcs_failsafe").is_empty(), "{}", r["events"]);
+    assert_eq!(r["final"]["custom_mode"], 4, "still GUIDED");
+    assert_eq!(r["final"]["armed"], true);
 }
 
 /// The PX4 profile: OFFBOARD only after the stream, then it arms and climbs on the setpoints.
