@@ -254,11 +254,13 @@ mod tests {
     /// the mission steps at 30 Hz: a 3 s hold lasts 3 s, not three times as long.
     #[test]
     fn a_hold_lasts_its_seconds_at_any_telemetry_rate() {
-        let mut config = MissionConfig::default();
-        config.waypoints = vec![
-            Waypoint { position_m: [0.0, 0.0, 10.0], hold_s: 3.0, bee_sound: false, land: false },
-            Waypoint { position_m: [0.0, 0.0, 10.0], hold_s: 0.0, bee_sound: false, land: false },
-        ];
+        let config = MissionConfig {
+            waypoints: vec![
+                Waypoint { position_m: [0.0, 0.0, 10.0], hold_s: 3.0, bee_sound: false, land: false },
+                Waypoint { position_m: [0.0, 0.0, 10.0], hold_s: 0.0, bee_sound: false, land: false },
+            ],
+            ..Default::default()
+        };
         let mut app = App::new();
         app.add_plugins((MinimalPlugins, EhcCorePlugin::simulated(30.0, 1)))
             .add_plugins(ScriptedMissionPlugin(config));
@@ -269,7 +271,7 @@ mod tests {
             FixedUpdate,
             (|step: Res<ControlStep>, mut out: MessageWriter<VehicleState>| {
                 // Every third step: 10 Hz.
-                if step.index % 3 == 0 {
+                if step.index.is_multiple_of(3) {
                     out.write(VehicleState {
                         stamp_s: step.elapsed_s(),
                         position_m: Vec3::new(0.0, 0.0, 10.0),

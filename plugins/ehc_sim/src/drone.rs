@@ -213,7 +213,7 @@ pub fn fly_drone(
 
     let air_velocity = velocity.linear - wind.0.velocity();
     let drag = -air_velocity * air_velocity.length() * drone.inner_loop.drag_coefficient();
-    let motors_on = drone.armed && !drone.battery.is_empty() && !(drone.landed && !wants_climb) && !spooling;
+    let motors_on = drone.armed && !drone.battery.is_empty() && (wants_climb || !drone.landed) && !spooling;
     if motors_on {
         let act = drone.inner_loop.step(&drone.command, velocity.linear, transform.rotation, dt);
         drone.thrust_n = act.thrust_n;
