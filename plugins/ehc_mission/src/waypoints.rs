@@ -272,11 +272,13 @@ mod tests {
     /// the mission steps at 30 Hz: a 3 s hold lasts 3 s, not three times as long.
     #[test]
     fn a_hold_lasts_its_seconds_at_any_telemetry_rate() {
-        let mut config = MissionConfig::default();
-        config.waypoints = vec![
-            Waypoint { position_m: [0.0, 0.0, 10.0], hold_s: 3.0, bee_sound: false, land: false },
-            Waypoint { position_m: [0.0, 0.0, 10.0], hold_s: 0.0, bee_sound: false, land: false },
-        ];
+        let config = MissionConfig {
+            waypoints: vec![
+                Waypoint { position_m: [0.0, 0.0, 10.0], hold_s: 3.0, bee_sound: false, land: false },
+                Waypoint { position_m: [0.0, 0.0, 10.0], hold_s: 0.0, bee_sound: false, land: false },
+            ],
+            ..Default::default()
+        };
         let mut app = App::new();
         app.add_plugins((MinimalPlugins, EhcCorePlugin::simulated(30.0, 1)))
             .add_plugins(ScriptedMissionPlugin(config));
@@ -287,7 +289,7 @@ mod tests {
             FixedUpdate,
             (|step: Res<ControlStep>, mut out: MessageWriter<VehicleState>| {
                 // Every third step: 10 Hz.
-                if step.index % 3 == 0 {
+                if step.index.is_multiple_of(3) {
                     out.write(VehicleState {
                         stamp_s: step.elapsed_s(),
                         position_m: Vec3::new(0.0, 0.0, 10.0),
@@ -314,9 +316,12 @@ mod tests {
         }
         let seen = &app.world().resource::<Seen>().0;
         let at = |k: &str| seen.iter().find(|e| e.1 == k).unwrap_or_else(|| panic!("no {k} in {seen:?}")).0;
-        let held = at("hold_done") - at("waypoint_reached");
+        // The next waypoint is where the drone holds: reached as the hold ends.
+        let reached: Vec<f64> = seen.iter().filter(|e| e.1 == "waypoint_reached").map(|e| e.0).collect();
+        assert_eq!(reached.len(), 2, "{seen:?}");
+        let held = reached[1] - reached[0];
         assert!((held - 3.0).abs() <= 0.11, "a 3 s hold lasted {held:.2} s");
-        assert_eq!(seen.iter().filter(|e| e.1 == "waypoint_reached").count(), 2, "{seen:?}");
+        assert!((at("hold_done") - reached[1]).abs() < 0.2, "{seen:?}");
     }
 
     /// A point-mass "vehicle" that flies the commands exactly: the guidance alone must converge.

@@ -221,7 +221,11 @@ pub fn fly_drone(
         if !drone.armed || height >= sim.0.drone.takeoff_altitude_m {
             drone.own_takeoff_since = None;
         } else {
-            drone.command = VelocityCommand { up_m_s: rate, ..VelocityCommand::HOLD };
+            // Braking at the vertical acceleration limit to stop at the height.
+            let brake = rules.max_target_accel_m_s2.map_or(f32::INFINITY, |(_, vertical)| {
+                (2.0 * vertical * (sim.0.drone.takeoff_altitude_m - height).max(0.0)).sqrt()
+            });
+            drone.command = VelocityCommand { up_m_s: rate.min(brake).max(0.2), ..VelocityCommand::HOLD };
             spooling = now - since < f64::from(spool);
         }
     }
@@ -258,7 +262,7 @@ pub fn fly_drone(
         .map_or(Vec3::ZERO, |w| Vec3::from_array(w.wind_m_s.unwrap_or(DEFAULT_WIND_BURST_M_S)));
     let air_velocity = velocity.linear - wind.0.velocity() - burst;
     let drag = -air_velocity * air_velocity.length() * drone.inner_loop.drag_coefficient();
-    let motors_on = drone.armed && !drone.battery.is_empty() && !(drone.landed && !wants_climb) && !spooling;
+    let motors_on = drone.armed && !drone.battery.is_empty() && (wants_climb || !drone.landed) && !spooling;
     if motors_on {
         let act = drone.inner_loop.step(&drone.command, velocity.linear, transform.rotation, dt);
         let most = drone.inner_loop.max_thrust_n() * if motor_out { 5.0 / 6.0 } else { 1.0 };
