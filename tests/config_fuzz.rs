@@ -10,6 +10,8 @@
 //! suite runs a few thousand; `scripts/fuzz-long.sh` ten million).
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
 use std::path::Path;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use ehc::config::{EhcConfig, default_config_path, project_root};
@@ -104,21 +106,65 @@ fn non_finite(value: &toml::Value, key: &str) -> Option<String> {
     }
 }
 
-fn check(base: &toml::Table, overlay: &str, path: &Path) -> Result<toml::Table, ConfigError> {
+/// Load `overlay` on `base` as `ehc sim` does; on success, the first non-finite number the
+/// merged configuration holds, if any.
+fn check(base: &toml::Table, overlay: &str, path: &Path) -> Result<Option<String>, ConfigError> {
     let table: toml::Table = overlay.parse().map_err(|e: toml::de::Error| ConfigError::Syntax {
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
     let mut merged = base.clone();
     merge_tables(&mut merged, table);
-    let cfg: EhcConfig = from_table(merged.clone(), path)?;
+    let merged = toml::Value::Table(merged);
+    let bad = non_finite(&merged, "");
+    let toml::Value::Table(merged) = merged else { unreachable!("a table stays a table") };
+    let cfg: EhcConfig = from_table(merged, path)?;
     let mut v = Validator::new();
     cfg.validate(&mut v);
     let issues = v.into_issues();
-    if issues.is_empty() {
-        Ok(merged)
-    } else {
-        Err(ConfigError::Invalid { path: path.to_path_buf(), issues })
+    if issues.is_empty() { Ok(bad) } else { Err(ConfigError::Invalid { path: path.to_path_buf(), issues }) }
+}
+
+/// One case; `counts`: accepted, not TOML, wrong keys or types, out of range.
+fn one_case(
+    base: &toml::Table,
+    scenarios: &[String],
+    path: &Path,
+    seed: u64,
+    case: u64,
+    counts: &mut [u64; 4],
+) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(case);
+    let which = rng.random_range(0..scenarios.len());
+    let text = mutate(&mut rng, &scenarios[which]);
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        let r = check(base, &text, path);
+        if let Ok(bad) = &r {
+            assert!(bad.is_none(), "accepted a non-finite number at {bad:?}");
+        }
+        if let Err(e) = &r {
+            let message = e.to_string();
+            assert!(message.contains("fuzzed-overlay.toml"), "{message}");
+            match e {
+                ConfigError::Schema { key, .. } => assert!(!key.is_empty(), "{message}"),
+                ConfigError::Invalid { issues, .. } => {
+                    assert!(issues.iter().all(|i| !i.key.is_empty()), "{message}")
+                }
+                _ => {}
+            }
+        }
+        r
+    }));
+    match result {
+        Ok(Ok(_)) => counts[0] += 1,
+        Ok(Err(ConfigError::Syntax { .. })) => counts[1] += 1,
+        Ok(Err(ConfigError::Schema { .. })) => counts[2] += 1,
+        Ok(Err(_)) => counts[3] += 1,
+        Err(panic) => {
+            eprintln!("config fuzz failure: EHC_FUZZ_SEED={seed:#x}, case {case}, overlay:\n{text}");
+            resume_unwind(panic);
+        }
     }
 }
 
@@ -133,42 +179,29 @@ fn mutated_scenario_overlays_are_loaded_or_refused_by_name_never_panic() {
     let seed = env_u64("EHC_FUZZ_SEED").unwrap_or(SEED);
     let cases = env_u64("EHC_FUZZ_CASES").unwrap_or(CASES);
     let started = Instant::now();
-    let (mut accepted, mut syntax, mut schema, mut invalid) = (0u64, 0u64, 0u64, 0u64);
-    for case in 0..cases {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        rng.set_stream(case);
-        let which = rng.random_range(0..scenarios.len());
-        let text = mutate(&mut rng, &scenarios[which]);
-        let result = catch_unwind(AssertUnwindSafe(|| {
-            let r = check(&base, &text, path);
-            if let Ok(merged) = &r {
-                let bad = non_finite(&toml::Value::Table(merged.clone()), "");
-                assert!(bad.is_none(), "accepted a non-finite number at {bad:?}");
-            }
-            if let Err(e) = &r {
-                let message = e.to_string();
-                assert!(message.contains("fuzzed-overlay.toml"), "{message}");
-                match e {
-                    ConfigError::Schema { key, .. } => assert!(!key.is_empty(), "{message}"),
-                    ConfigError::Invalid { issues, .. } => {
-                        assert!(issues.iter().all(|i| !i.key.is_empty()), "{message}")
+    // Cases are independent: spread over every core.
+    let counts = Mutex::new([0u64; 4]);
+    let next = AtomicU64::new(0);
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| {
+                let mut mine = [0u64; 4];
+                loop {
+                    let case = next.fetch_add(1, Ordering::Relaxed);
+                    if case >= cases {
+                        break;
                     }
-                    _ => {}
+                    one_case(&base, &scenarios, path, seed, case, &mut mine);
                 }
-            }
-            r
-        }));
-        match result {
-            Ok(Ok(_)) => accepted += 1,
-            Ok(Err(ConfigError::Syntax { .. })) => syntax += 1,
-            Ok(Err(ConfigError::Schema { .. })) => schema += 1,
-            Ok(Err(_)) => invalid += 1,
-            Err(panic) => {
-                eprintln!("config fuzz failure: EHC_FUZZ_SEED={seed:#x}, case {case}, overlay:\n{text}");
-                resume_unwind(panic);
-            }
+                let mut all = counts.lock().unwrap();
+                for (a, m) in all.iter_mut().zip(mine) {
+                    *a += m;
+                }
+            });
         }
-    }
+    });
+    let [accepted, syntax, schema, invalid] = counts.into_inner().unwrap();
     eprintln!(
         "config overlays: {cases} cases in {:.2?}: {accepted} accepted, {syntax} not TOML, {schema} wrong keys or types, {invalid} out of range",
         started.elapsed()

@@ -94,6 +94,22 @@ fn unsafe_because(o: &Outcome) -> Option<String> {
     (!why.is_empty()).then(|| why.join(", "))
 }
 
+/// Event kinds that show a fault of `kind` took effect (none for the wind: it only pushes).
+fn evidence(kind: FaultKind) -> &'static [&'static str] {
+    match kind {
+        FaultKind::CollarRadio | FaultKind::SerialDisconnect => &["collar_silent", "tag_stale"],
+        FaultKind::Camera => &["camera_lost", "target_lost"],
+        FaultKind::FcLink => &["fc_link_lost"],
+        FaultKind::ModeSwitch => &["fc_mode_lost"],
+        FaultKind::ArmingRefused => &["fc_arming_failed"],
+        FaultKind::GpsDropout => &["gps_lost"],
+        FaultKind::GpsDegraded | FaultKind::GpsJump => &["gps_degraded"],
+        FaultKind::MotorFailure => &["sim_motor_failure"],
+        FaultKind::BatterySag => &["return_low_battery", "land_critical_battery"],
+        FaultKind::WindBurst => &[],
+    }
+}
+
 /// The report says why the sortie ended as it did: a failsafe it acted on, the autopilot's or
 /// the simulator's word on the fault, or a sortie flown to its end.
 fn has_reason(r: &RunReport) -> bool {
@@ -134,13 +150,19 @@ fn every_fault_in_every_phase_ends_safe() {
         for kind in FaultKind::ALL {
             for (phase, t) in PHASES.iter().zip(times) {
                 let end = (kind != FaultKind::ModeSwitch).then_some(t + WINDOW_S);
-                runs.push((*seed, kind, phase.0, FaultWindow::new(kind, *t, end)));
+                let mut window = FaultWindow::new(kind, *t, end);
+                if kind == FaultKind::BatterySag {
+                    // A cell failing with most of the pack: enough to force the way home.
+                    window.charge = Some(0.7);
+                }
+                runs.push((*seed, kind, phase.0, window));
             }
         }
     }
     let next = AtomicUsize::new(0);
     let failures = Mutex::new(Vec::new());
     let reasons_missing = Mutex::new(Vec::new());
+    let effective = Mutex::new(std::collections::BTreeMap::<String, usize>::new());
     let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
     std::thread::scope(|s| {
         for _ in 0..threads {
@@ -153,6 +175,10 @@ fn every_fault_in_every_phase_ends_safe() {
                     cfg.sim.faults = FaultsConfig(vec![window.clone()]);
                     let o = run(&cfg);
                     let label = format!("{kind:?} in {phase} at {:.0} s, seed {seed}", window.start_s);
+                    let took_effect =
+                        o.report.mission_events.iter().any(|e| evidence(*kind).contains(&e.kind.as_str()));
+                    *effective.lock().unwrap().entry(format!("{kind:?}")).or_default() +=
+                        usize::from(took_effect);
                     if let Some(why) = unsafe_because(&o) {
                         let events: Vec<String> = o
                             .report
@@ -170,7 +196,18 @@ fn every_fault_in_every_phase_ends_safe() {
     });
     let failures = failures.into_inner().unwrap();
     let missing = reasons_missing.into_inner().unwrap();
+    let effective = effective.into_inner().unwrap();
     eprintln!("{} runs: {} unsafe, {} without a reason", runs.len(), failures.len(), missing.len());
+    eprintln!("runs (of 18 per kind) whose report shows the fault took effect: {effective:?}");
+    // The sweep is not vacuous: every fault that leaves a trace left one in some runs.
+    for kind in FaultKind::ALL {
+        if !evidence(kind).is_empty() {
+            assert!(
+                effective.get(&format!("{kind:?}")).is_some_and(|&n| n > 0),
+                "{kind:?} never took effect: {effective:?}"
+            );
+        }
+    }
     assert!(runs.len() >= FaultKind::ALL.len() * 6 * 3);
     assert!(
         failures.is_empty(),
@@ -229,4 +266,58 @@ fn waypoint_mode_lands_on_a_lost_link_or_mode_in_every_phase() {
         );
         assert!(!o.report.outcome.failsafes.is_empty(), "{kind} at {at}: {:?}", o.report.mission_events);
     }
+}
+
+/// The default scenario with one fault window.
+fn default_with_fault(kind: FaultKind, start_s: f64, end_s: Option<f64>) -> Outcome {
+    let mut cfg = ehc::config::load_scenario(None).unwrap();
+    cfg.sim.faults = FaultsConfig(vec![FaultWindow::new(kind, start_s, end_s)]);
+    run(&cfg)
+}
+
+/// The cases a fault × time sweep of the default sortie found: a mode switch on the pad, link or
+/// mode lost early or late in the sortie must each end with the drone disarmed on the ground and
+/// the failsafe in the report; a link lost while Idle is noticed at once, not at the dispatch.
+#[test]
+fn link_and_mode_losses_before_during_and_after_herding_end_disarmed_on_the_ground() {
+    for (kind, at) in [
+        (FaultKind::ModeSwitch, 10.0),
+        (FaultKind::ModeSwitch, 70.0),
+        (FaultKind::ModeSwitch, 280.0),
+        (FaultKind::FcLink, 70.0),
+        (FaultKind::FcLink, 280.0),
+    ] {
+        let o = default_with_fault(kind, at, None);
+        let r = &o.report;
+        assert!(
+            unsafe_because(&o).is_none(),
+            "{kind:?} at {at}: {:?}: {:#?}",
+            unsafe_because(&o),
+            r.mission_events
+        );
+        let cause = if kind == FaultKind::ModeSwitch { "fc_mode_lost" } else { "fc_link_lost" };
+        assert!(
+            r.outcome.failsafes.iter().any(|f| f == cause),
+            "{kind:?} at {at}: {:?}",
+            r.outcome.failsafes
+        );
+        assert!(r.sim_seconds < at + 300.0, "{kind:?} at {at}: ran to {} s", r.sim_seconds);
+    }
+    // Lost on the pad for good: said at once, the drone never leaves the pad.
+    let o = default_with_fault(FaultKind::FcLink, 10.0, None);
+    let r = &o.report;
+    let said = r.mission_events.iter().find(|e| e.kind == "fc_link_lost").expect("the link loss is reported");
+    assert!(said.time_s < 10.0 + 4.0, "{said:?}");
+    assert!(o.landed && !o.armed && r.outcome.max_altitude_m < 1.0, "{:?}", r.outcome);
+    // ... and back after 30 s: the sortie is flown.
+    let o = default_with_fault(FaultKind::FcLink, 10.0, Some(40.0));
+    assert!(unsafe_because(&o).is_none(), "{:?}: {:#?}", unsafe_because(&o), o.report.mission_events);
+    assert!(o.report.mission_events.iter().any(|e| e.kind == "landed"), "{:#?}", o.report.mission_events);
+}
+
+#[test]
+fn a_silent_collar_raises_an_alert_at_the_ground_base() {
+    let o = default_with_fault(FaultKind::CollarRadio, 10.0, None);
+    let silent = o.report.mission_events.iter().find(|e| e.kind == "collar_silent");
+    assert!(silent.is_some_and(|e| e.time_s < 10.0 + 40.0), "{:#?}", o.report.mission_events);
 }
