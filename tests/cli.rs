@@ -213,7 +213,7 @@ fn numbers_on_the_command_line_are_range_checked() {
         &["render", "--frames", "1", "--skip", "1e9", "--bench"][..],
         &["render", "--frames", "1", "--skip", "nan", "--bench"],
         &["sim", "--duration", "inf"],
-        &["sim", "--duration", "-5"],
+        &["sim", "--duration=-5"],
         &["campaign", "--runs", "0"],
         &["campaign", "--runs", "10", "--jobs", "1e9"],
         &["render", "--frames", "0", "--bench"],

@@ -38,17 +38,17 @@
 //!   `expel_margin_m` beyond the boundary and moving away (tag fix while fresh; the visual
 //!   estimate once the collar sleeps: "tag stale → stay on the visual target"), and so is the
 //!   rearmost elephant the camera sees (collars are on matriarchs; the family trails behind).
-//! * **Failsafes** (checked in Takeoff, Transit, Acquire and Herd): battery reserve → Return;
-//!   geofence → hold, then Return; no vehicle state for `fc_link_timeout_s` → LinkLost; and in
-//!   any airborne state a battery under `battery_critical` → Land where the drone is (PX4's
-//!   BAT_CRIT_THR action).
-//! * **The flight controller's own news** (`FlightControllerEvent`, from the backend):
-//!   `LinkLost` → LinkLost at once (without waiting for `fc_link_timeout_s` of silence) until
-//!   `LinkRestored` and fresh vehicle state → Return; `ModeLost` in any state but Idle → Yielded
-//!   (PX4 and ArduPilot practice: a companion never fights the pilot's mode switch, so the
-//!   setpoint stream stops and the sound and camera go off); `ArmingFailed`, `CommandRejected`,
-//!   `CommandTimeout` or `ModeRefused` while still on the ground in Takeoff count as failed
-//!   arming attempts, and after `arming_attempts` of them the sortie is aborted → Idle
+//! * **Failsafes**: every step, in every state from the pad to the landing, the conditions
+//!   (battery and its prediction, geofence, the flight controller's link and mode, arming
+//!   refusals, the drone's GPS, the camera) go to the one policy of [`crate::failsafe_policy`],
+//!   and the one action it selects is applied: a hold (the state's logic waits), Return, Land
+//!   where the drone is, Disarm on the pad (a sortie being prepared is aborted → Idle, a
+//!   dispatch waits), or Yield — LinkLost (the flight controller's link is down; its own
+//!   failsafe flies; when vehicle state is back: Return, or Idle if on the ground) or Yielded
+//!   (a pilot or the autopilot's failsafe took the mode: a companion never fights it, so the
+//!   setpoint stream stops and the sound and camera go off). `ArmingFailed`,
+//!   `CommandRejected`, `CommandTimeout` or `ModeRefused` while still on the ground in Takeoff
+//!   count as failed arming attempts; `arming_attempts` of them abort the sortie
 //!   (`takeoff_aborted`, the autopilot's reasons in the event).
 use bevy::prelude::*;
 use ehc_core::prelude::*;
