@@ -471,7 +471,11 @@ fn advance(
         sortie.gimbal_goal_deg = None;
         sortie.herd_memory.clear();
     }
-    let mut t = Transitions { next: &mut next, events: &mut events, now, from: s, done: false };
+    // A transition asked in an earlier fixed step of this frame has not been applied yet (a
+    // wall-clock app may run several steps per frame): nothing more is decided from the old
+    // state meanwhile.
+    let pending = !matches!(*next, NextState::Unchanged);
+    let mut t = Transitions { next: &mut next, events: &mut events, now, from: s, done: pending };
     let home = Vec2::from_array(world.home_m);
 
     // Arming refused on the pad: a few tries (the backend retries the sequence), then give up.
@@ -514,7 +518,7 @@ fn advance(
         apply_failsafe(sortie, &mut t, &vs, cause, selection.action, selection.changed);
     }
     // The flight controller answers again after its link was lost: home if airborne.
-    if s == MissionState::LinkLost && !conditions.fc_link_lost && !conditions.fc_mode_lost {
+    if s == MissionState::LinkLost && !t.done && !conditions.fc_link_lost && !conditions.fc_mode_lost {
         if on_ground {
             sortie.aborted += 1;
             t.go(
@@ -827,10 +831,11 @@ fn apply_failsafe(
             }
         },
         FailsafeAction::Disarm => match s {
-            MissionState::Takeoff => {
+            MissionState::Takeoff if !t.done => {
                 sortie.aborted += 1;
                 t.go(sortie, MissionState::Idle, kind, why.clone())
             }
+            MissionState::Takeoff => {}
             _ => tell(t, "stays on the pad"),
         },
         FailsafeAction::Yield => {
