@@ -13,6 +13,7 @@ mod closed_loop_tracking;
 mod config_fuzz;
 mod configs;
 mod detect_cli;
+mod detector_eval;
 mod determinism;
 mod drone_dynamics;
 mod elephants;
