@@ -42,6 +42,11 @@ pub struct CampaignConfig {
     pub gust_std_m_s: [f32; 2],
     /// Packet loss of the collars' link at short range (`sim.radio.base_loss`).
     pub radio_base_loss: [f32; 2],
+    /// Share of runs whose matriarch's collar is dead from the start: the family then wears a
+    /// collar on every other member (`sim.tags.collared = "all"`), and the drone is sent to one
+    /// of those, wherever it walks in the family.
+    #[serde(default)]
+    pub collar_loss_share: f32,
 }
 
 impl Validate for CampaignConfig {
@@ -62,6 +67,7 @@ impl Validate for CampaignConfig {
         range("wind_speed_m_s", f(self.wind_speed_m_s), 0.0, 20.0);
         range("gust_std_m_s", f(self.gust_std_m_s), 0.0, 10.0);
         range("radio_base_loss", f(self.radio_base_loss), 0.0, 0.9);
+        v.range("collar_loss_share", self.collar_loss_share.into(), 0.0, 1.0);
     }
 }
 
@@ -84,6 +90,8 @@ pub struct RunDraw {
     pub gust_std_m_s: f32,
     /// Radio base loss.
     pub radio_base_loss: f32,
+    /// The matriarch's collar is dead from the start.
+    pub matriarch_collar_dead: bool,
 }
 
 fn draw(rng: &mut impl Rng, r: [f32; 2]) -> f32 {
@@ -104,6 +112,7 @@ pub fn randomized(base: &EhcConfig, seed: u64, index: u64) -> (EhcConfig, RunDra
     let wind_dir = rng.random_range(0.0..std::f32::consts::TAU);
     let gust = draw(&mut rng, c.gust_std_m_s);
     let loss = draw(&mut rng, c.radio_base_loss);
+    let collar_dead = c.collar_loss_share > 0.0 && rng.random::<f32>() < c.collar_loss_share;
     let mut cfg = base.clone();
     cfg.core.seed = run_seed;
     let centre = base.world.protected_area.centroid();
@@ -121,6 +130,10 @@ pub fn randomized(base: &EhcConfig, seed: u64, index: u64) -> (EhcConfig, RunDra
     cfg.sim.wind.steady_m_s = [wind.x, wind.y, 0.0];
     cfg.sim.wind.gust_std_m_s = gust;
     cfg.sim.radio.base_loss = loss;
+    if collar_dead {
+        cfg.sim.tags.collared = ehc_sim::tag_device::Collared::All;
+        cfg.sim.tags.matriarch_collars_dead = true;
+    }
     let d = RunDraw {
         seed: run_seed,
         herd_size: size,
@@ -130,6 +143,7 @@ pub fn randomized(base: &EhcConfig, seed: u64, index: u64) -> (EhcConfig, RunDra
         wind_m_s: wind.to_array(),
         gust_std_m_s: gust,
         radio_base_loss: loss,
+        matriarch_collar_dead: collar_dead,
     };
     (cfg, d)
 }

@@ -5,7 +5,11 @@ mod common;
 
 use ehc::config::{EhcConfig, load_scenario};
 use ehc::report::RunReport;
-use ehc::run::{RunOptions, run_scenario};
+use ehc::run::{RunOptions, Simulation, run_scenario};
+use ehc_mission::sensing::Sensing;
+use ehc_mission::{MissionState, Sortie};
+
+use bevy::prelude::*;
 
 /// The default scenario with `extra` TOML overlaid on it (the default scenario's own text first).
 fn default_with(tag: &str, extra: &str) -> EhcConfig {
@@ -77,20 +81,19 @@ fn low_battery_returns_home_with_the_reserve() {
 }
 
 #[test]
-fn a_lost_target_is_reacquired_from_gps_then_given_up() {
-    // The camera dies while herding: the target is lost, the drone goes back to the tag's
-    // position to look for it, finds nothing, and returns.
-    let cfg = default_with(
-        "camera-lost",
-        "[sim.faults]\ncamera_lost_at_s = 150.0\n[mission.herd]\nacquire_timeout_s = 40.0\n",
-    );
+fn a_lost_camera_leaves_the_drone_herding_on_the_collar() {
+    // The camera dies while herding: the drone holds the stand-off from the fused estimate (the
+    // collar less the offset the camera taught it), the sound on, and still expels the family.
+    let cfg = default_with("camera-lost", "[sim.faults]\ncamera_lost_at_s = 150.0\n");
     let r = run(&cfg);
     assert_safe(&r);
-    let lost = position_of_event(&r, "target_lost");
-    let gave_up = position_of_event(&r, "target_not_found");
-    assert!(lost < gave_up && r.mission_events[lost].reason.contains("re-acquire from GPS"));
-    assert!(r.mission_events[lost].time_s > 150.0);
-    assert_eq!(kinds(&r).last(), Some(&"landed"));
+    let i = position_of_event(&r, "sensing_tag_only");
+    let e = &r.mission_events[i];
+    assert!(e.time_s > 150.0 && e.time_s < 150.0 + 9.5, "{e:?}");
+    assert!(e.reason.contains("camera_and_tag → tag_only") && e.reason.contains("herd unseen"), "{e:?}");
+    assert!(i < position_of_event(&r, "expelled"), "{:?}", kinds(&r));
+    assert!(!kinds(&r).contains(&"target_lost"), "{:?}", kinds(&r));
+    assert!(r.outcome.expelled && r.outcome.expelled_min_outside_m.unwrap() >= 280.0, "{:?}", r.outcome);
 }
 
 #[test]
@@ -100,8 +103,42 @@ fn stale_tags_leave_the_drone_on_the_visual_target() {
     let r = run(&cfg);
     assert_safe(&r);
     let stale = position_of_event(&r, "tag_stale");
+    let camera_only = position_of_event(&r, "sensing_camera_only");
+    let e = &r.mission_events[camera_only];
+    assert!(e.reason.contains("collar: no fix for"), "{e:?}");
     assert!(stale < position_of_event(&r, "expelled"), "{:?}", kinds(&r));
+    assert!(camera_only < position_of_event(&r, "expelled"), "{:?}", kinds(&r));
     assert!(r.outcome.expelled, "{:?}", r.outcome);
+}
+
+#[test]
+fn with_neither_camera_nor_collar_the_drone_holds_climbs_to_search_then_returns() {
+    // The collars' radio fails, then the camera: nothing is sensed of the herd. The drone holds,
+    // goes back to search from the last estimate (higher, for a wider view), finds nothing, and
+    // returns.
+    let cfg = default_with(
+        "both-lost",
+        "[sim.faults]\nradio_lost_at_s = 135.0\ncamera_lost_at_s = 160.0\n[mission.herd]\nacquire_timeout_s = 40.0\nsearch_altitude_m = 40.0\n",
+    );
+    let r = run(&cfg);
+    assert_safe(&r);
+    let k = kinds(&r);
+    let order =
+        ["sensing_camera_only", "sensing_neither", "target_lost", "target_not_found", "land", "landed"];
+    let at: Vec<usize> = order.iter().map(|o| position_of_event(&r, o)).collect();
+    assert!(at.windows(2).all(|w| w[0] < w[1]), "{k:?}");
+    let neither = &r.mission_events[at[1]];
+    let lost = &r.mission_events[at[2]];
+    assert!(neither.time_s > 160.0, "{neither:?}");
+    // Held for `neither_hold_s` (5 s) first.
+    let held = lost.time_s - neither.time_s;
+    assert!((5.0..5.5).contains(&held), "{neither:?} {lost:?}");
+    assert!(lost.reason.contains("climb to search"), "{lost:?}");
+    let gave_up = &r.mission_events[at[3]];
+    assert!(gave_up.reason.contains("collar is silent"), "{gave_up:?}");
+    // The search climbs to its 40 m (transit is at 30 m).
+    assert!(r.outcome.max_altitude_m > 38.0, "{:?}", r.outcome);
+    assert!(!r.outcome.expelled);
 }
 
 #[test]
@@ -187,4 +224,94 @@ fn sortie_heights_outside_the_geofence_are_a_config_error() {
     std::fs::write(&path, "[mission.failsafe]\nmax_altitude_m = 25.0\n").unwrap();
     let err = ehc::config::load(&ehc::config::default_config_path(), Some(&path)).unwrap_err().to_string();
     assert!(err.contains("mission.herd.cruise_altitude_m") && err.contains("bad.toml"), "{err}");
+}
+
+/// The hand-fitted stand-in for a detector fitted to real aerial photographs: about a fifth of
+/// the elephants found at the herding geometry, scored 0.58-0.79.
+const HONEST_DETECTOR: &str = "[detector.simulated]\np_max = 0.70\nsize_50_px = 95.0\nsize_width_px = 15.0\nscore_max = 0.75\nscore_noise_std = 0.08\nbox_jitter_std = 0.08\n";
+
+#[test]
+fn a_camera_that_sees_little_still_expels_the_family_on_the_collar() {
+    let cfg = default_with("honest", HONEST_DETECTOR);
+    let r = run(&cfg);
+    assert_safe(&r);
+    let k = kinds(&r);
+    assert!(!k.contains(&"target_not_found"), "{k:?}");
+    assert!(r.outcome.expelled && r.outcome.expelled_min_outside_m.unwrap() >= 280.0, "{:?}", r.outcome);
+    assert!(r.outcome.battery_min >= r.outcome.battery_reserve, "{:?}", r.outcome);
+}
+
+#[test]
+fn a_dead_matriarch_collar_is_herded_on_another_members_collar() {
+    // The matriarch's collar never reports; the family's other collars do: the drone is sent to
+    // one of them, wherever it walks in the family, and learns where the family is from it.
+    let cfg = default_with("collar-dead", "[sim.tags]\ncollared = \"all\"\nmatriarch_collars_dead = true\n");
+    let r = run(&cfg);
+    assert_safe(&r);
+    assert!(r.outcome.expelled && r.outcome.expelled_min_outside_m.unwrap() >= 280.0, "{:?}", r.outcome);
+}
+
+/// Per herding step where the fused estimate and each sensor's own estimate of the target's
+/// family were available: squared errors of the herd's centre against the truth (fused, camera,
+/// collar), with the sensing mode at that step.
+fn estimate_errors(cfg: &EhcConfig) -> Vec<(Sensing, f32, Option<f32>, Option<f32>)> {
+    let mut sim = Simulation::new(cfg);
+    let mut out = Vec::new();
+    while !sim.mission_done() && sim.time_s() < cfg.scenario.duration_s {
+        sim.step();
+        let world = sim.app.world();
+        if *world.resource::<State<MissionState>>().get() != MissionState::Herd {
+            continue;
+        }
+        let sortie = world.resource::<Sortie>();
+        let truth = sim.truth();
+        let now = truth.time_s;
+        let (Some(tag), Some(estimate), Some(sensing)) =
+            (sortie.target_tag, &sortie.estimate, sortie.sensing)
+        else {
+            continue;
+        };
+        let family =
+            truth.elephants.iter().find(|e| ehc_sim::tags::tag_id_of_elephant(e.id) == tag).unwrap().family;
+        let members: Vec<Vec2> =
+            truth.elephants.iter().filter(|e| e.family == family).map(|e| e.position_m.truncate()).collect();
+        let centre = members.iter().copied().sum::<Vec2>() / members.len() as f32;
+        let fused = estimate.centre_at(now).distance_squared(centre);
+        let camera =
+            sortie.herd.filter(|e| now - e.stamp_s < 0.5).map(|e| e.position_m.distance_squared(centre));
+        let collar = sortie
+            .target_estimate()
+            .filter(|e| now - e.stamp_s < 2.0)
+            .map(|e| e.predict(now, 2.0).distance_squared(centre));
+        out.push((sensing, fused, camera, collar));
+    }
+    out
+}
+
+fn rms(v: impl Iterator<Item = f32>) -> f32 {
+    let (s, n) = v.fold((0.0f64, 0u32), |(s, n), x| (s + f64::from(x), n + 1));
+    assert!(n > 100, "too few samples: {n}");
+    (s / f64::from(n)).sqrt() as f32
+}
+
+#[test]
+fn the_fused_estimate_is_no_worse_than_the_better_sensor_over_a_sortie() {
+    // Camera and collar: over the steps where both measured the herd.
+    let both = estimate_errors(&load_scenario(None).unwrap());
+    let steps = || both.iter().filter(|s| s.0 == Sensing::CameraAndTag && s.2.is_some() && s.3.is_some());
+    let (fused, camera, collar) =
+        (rms(steps().map(|s| s.1)), rms(steps().filter_map(|s| s.2)), rms(steps().filter_map(|s| s.3)));
+    assert!(fused <= camera.min(collar) * 1.05, "fused {fused} m, camera {camera} m, collar {collar} m");
+    // Collar only (the camera lost): the collar less the offset learnt beats the collar itself.
+    let tag_only =
+        estimate_errors(&default_with("estimate-camera-lost", "[sim.faults]\ncamera_lost_at_s = 150.0\n"));
+    let steps = || tag_only.iter().filter(|s| s.0 == Sensing::TagOnly && s.3.is_some());
+    let (fused, collar) = (rms(steps().map(|s| s.1)), rms(steps().filter_map(|s| s.3)));
+    assert!(fused <= collar, "tag only: fused {fused} m, collar {collar} m");
+    // Camera only (the collars' radio lost): no worse than the camera's own.
+    let camera_only =
+        estimate_errors(&default_with("estimate-radio-lost", "[sim.faults]\nradio_lost_at_s = 135.0\n"));
+    let steps = || camera_only.iter().filter(|s| s.0 == Sensing::CameraOnly && s.2.is_some());
+    let (fused, camera) = (rms(steps().map(|s| s.1)), rms(steps().filter_map(|s| s.2)));
+    assert!(fused <= camera * 1.05, "camera only: fused {fused} m, camera {camera} m");
 }

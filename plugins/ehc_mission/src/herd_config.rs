@@ -82,6 +82,23 @@ pub struct HerdConfig {
     /// A remembered member's prediction in clear view with nothing there for this long is
     /// dropped, seconds.
     pub member_in_view_timeout_s: f32,
+    /// Acquire with a fresh collar fix and no track matched for this long: herd on the tag
+    /// ([`crate::sensing::Sensing::TagOnly`]), seconds.
+    pub tag_only_after_s: f32,
+    /// With neither the camera nor the collar, hold this long before climbing to search, seconds.
+    pub neither_hold_s: f32,
+    /// Height of the search when neither sensor has the herd, metres.
+    pub search_altitude_m: f32,
+    /// Herding on the collar with no member of the family in view, the rear is assumed this far
+    /// behind the collar (or as far as the camera last saw it, if more), metres.
+    pub unseen_rear_allowance_m: f32,
+    /// Gain of the stand-off held on the fused estimate (tag only), 1/s.
+    pub estimate_gain: f32,
+    /// A track is the collared elephant within this many standard deviations of the collar's
+    /// predicted point.
+    pub collar_gate_sigmas: f32,
+    /// `[mission.herd.estimate]`: the noise the herd's estimate assumes.
+    pub estimate: crate::herd_estimate::EstimateNoise,
 }
 
 impl Default for HerdConfig {
@@ -117,6 +134,13 @@ impl Default for HerdConfig {
             member_memory_s: 300.0,
             member_merge_radius_m: 3.0,
             member_in_view_timeout_s: 1.5,
+            tag_only_after_s: 20.0,
+            neither_hold_s: 5.0,
+            search_altitude_m: 30.0,
+            unseen_rear_allowance_m: 40.0,
+            estimate_gain: 0.9,
+            collar_gate_sigmas: 3.0,
+            estimate: crate::herd_estimate::EstimateNoise::default(),
         }
     }
 }
@@ -158,6 +182,13 @@ impl Validate for HerdConfig {
         v.range("member_memory_s", self.member_memory_s.into(), 0.0, 3600.0);
         v.range("member_merge_radius_m", self.member_merge_radius_m.into(), 0.0, 100.0);
         v.range("member_in_view_timeout_s", self.member_in_view_timeout_s.into(), 0.0, 600.0);
+        v.range("tag_only_after_s", self.tag_only_after_s.into(), 0.0, 3600.0);
+        v.range("neither_hold_s", self.neither_hold_s.into(), 0.0, 600.0);
+        v.range("search_altitude_m", self.search_altitude_m.into(), 5.0, 120.0);
+        v.range("unseen_rear_allowance_m", self.unseen_rear_allowance_m.into(), 0.0, 500.0);
+        v.range("estimate_gain", self.estimate_gain.into(), 0.0, 10.0);
+        v.range("collar_gate_sigmas", self.collar_gate_sigmas.into(), 0.5, 20.0);
+        v.section("estimate", &self.estimate);
         let [lo, hi] = self.framing_pitch_range_deg;
         v.range("framing_pitch_range_deg[0]", lo.into(), -90.0, 0.0);
         v.range("framing_pitch_range_deg[1]", hi.into(), -90.0, 0.0);

@@ -57,8 +57,10 @@ use ehc_pid::{ServoCommand, ServoGoal, ServoSystems, ServoTarget};
 use crate::failsafe::{charge_left_after_return, geofence_breach};
 use crate::ground_base::{GroundBaseSystems, HerdTags};
 use crate::guidance::{Facing, fly_to};
+use crate::herd_estimate::HerdFilter;
 use crate::herd_memory::{HerdMemory, MemoryLimits, Sighting};
 use crate::herding::{is_expelled, outward, standoff_point};
+use crate::sensing::Sensing;
 use crate::waypoints::{MissionConfig, MissionSystems};
 
 /// The orbit's integral acts within this bearing error of the stand-off bearing, radians (10°).
@@ -253,6 +255,12 @@ pub struct Sortie {
     pub default_pitch_deg: Option<f32>,
     /// The herd's members out of the camera's view (while herding).
     pub herd_memory: HerdMemory,
+    /// The herd from collar and camera together (from the dispatch on).
+    pub estimate: Option<HerdFilter>,
+    /// What the mission senses of the herd while herding (`None` outside Herd).
+    pub sensing: Option<Sensing>,
+    /// When the herd was last sensed at all (camera or collar) while herding, seconds.
+    pub neither_since_s: Option<f64>,
 }
 
 impl Sortie {
@@ -331,9 +339,9 @@ impl Transitions<'_, '_> {
     }
 }
 
-fn update_tags(sortie: &mut Sortie, reports: &mut MessageReader<TagReport>, filter_s: f32) {
+fn update_tags(sortie: &mut Sortie, reports: &[TagReport], filter_s: f32) {
     // Reports without a position fix say nothing about where the tag is (as at the ground base).
-    for r in reports.read().filter(|r| r.fix.quality != FixQuality::NoFix) {
+    for r in reports.iter().filter(|r| r.fix.quality != FixQuality::NoFix) {
         let p = r.fix.enu_m;
         match sortie.tags.iter_mut().find(|t| t.tag_id == r.tag_id) {
             Some(t) => {
@@ -356,13 +364,28 @@ fn update_tags(sortie: &mut Sortie, reports: &mut MessageReader<TagReport>, filt
     }
 }
 
-/// Where the target is believed to be now: the herd as seen, else the tag predicted, else the
-/// dispatch position.
+/// Where the target is believed to be now: the herd as seen, else the fused estimate of collar
+/// and camera (predicted at most `max_prediction_s` past its latest measurement), else the tag
+/// predicted, else the dispatch position.
 fn target_ground(sortie: &Sortie, c: &MissionConfig, now: f64) -> Option<Vec2> {
     let seen = sortie.herd.filter(|h| now - h.stamp_s < f64::from(c.herd.lost_target_after_s));
     seen.map(|h| h.position_m)
+        .or_else(|| fused_centre(sortie, c, now))
         .or_else(|| sortie.target_estimate().map(|t| t.predict(now, c.herd.max_prediction_s)))
         .or_else(|| sortie.dispatch_position_m.map(|p| p.truncate()))
+}
+
+/// The fused estimate's centre at `now`, predicted at most `max_prediction_s` past its latest
+/// measurement (`None` before any).
+fn fused_centre(sortie: &Sortie, c: &MissionConfig, now: f64) -> Option<Vec2> {
+    let e = sortie.estimate.as_ref()?;
+    let last = e.last_collar_s.into_iter().chain(e.last_camera_s).reduce(f64::max)?;
+    Some(e.centre_at(now.min(last + f64::from(c.herd.max_prediction_s))))
+}
+
+/// Seconds since the target tag's latest fix (infinite: none).
+fn tag_age_s(sortie: &Sortie, now: f64) -> f64 {
+    sortie.target_estimate().map_or(f64::INFINITY, |e| now - e.stamp_s)
 }
 
 /// Ground points of the confirmed elephant tracks in `tracks` that are current (see
@@ -442,7 +465,13 @@ fn advance(
         let a = dt / (2.0 + dt);
         sortie.current_a += (v.battery.current_a - sortie.current_a) * a;
     }
-    update_tags(sortie, &mut reports, h.velocity_filter_s);
+    let reports: Vec<TagReport> = reports.read().cloned().collect();
+    update_tags(sortie, &reports, h.velocity_filter_s);
+    if let (Some(tag), Some(estimate)) = (sortie.target_tag, sortie.estimate.as_mut()) {
+        for r in reports.iter().filter(|r| r.tag_id == tag && r.fix.quality != FixQuality::NoFix) {
+            estimate.update_collar(r.fix.enu_m.truncate(), r.fix.hdop, r.stamp_s);
+        }
+    }
     let latest_tracks = tracks.read().last().cloned();
     let latest_servo = servo.read().last().cloned();
     // A dispatch is kept until the vehicle can take it (on hardware the ground base may call
@@ -470,6 +499,8 @@ fn advance(
     if s != MissionState::Herd {
         sortie.gimbal_goal_deg = None;
         sortie.herd_memory.clear();
+        sortie.sensing = None;
+        sortie.neither_since_s = None;
     }
     let mut t = Transitions { next: &mut next, events: &mut events, now, from: s, done: false };
     let home = Vec2::from_array(world.home_m);
@@ -610,6 +641,9 @@ fn advance(
                     sortie.herd_rear = None;
                     sortie.expelled_at_s = None;
                     sortie.arming_failures.clear();
+                    // The herd is where the dispatch says its collar is, its offset unknown.
+                    sortie.estimate =
+                        Some(HerdFilter::new(h.estimate, r.position_m.truncate(), 10.0, 2.0, now));
                     t.go(
                         sortie,
                         MissionState::Takeoff,
@@ -644,16 +678,34 @@ fn advance(
             MissionState::Acquire => {
                 let elapsed = (now - sortie.since_s) as f32;
                 let target = target_ground(sortie, c, now);
+                let tag_age = tag_age_s(sortie, now);
+                let tag_fresh = tag_age <= f64::from(h.tag_stale_after_s);
                 let matched = match (&latest_tracks, &camera, target) {
                     (Some(frame), Some(cam), Some(target)) => {
-                        track_points(frame, cam, &vs, servo_height(&servo_cfg))
-                            .into_iter()
-                            .map(|(id, p)| (id, p, p.distance(target)))
-                            .filter(|(_, _, d)| *d < h.match_radius_m)
-                            .min_by(|a, b| a.2.total_cmp(&b.2))
+                        let points = track_points(frame, cam, &vs, servo_height(&servo_cfg));
+                        // The collar gates which track is the collared elephant; without a
+                        // fresh fix, the nearest to the prediction within the match radius.
+                        let range = vs.position_m.truncate().distance(target);
+                        let collared = sortie
+                            .estimate
+                            .as_ref()
+                            .filter(|_| tag_fresh)
+                            .and_then(|e| e.collared_track(&points, now, range, h.collar_gate_sigmas))
+                            .and_then(|id| points.iter().find(|p| p.0 == id).copied());
+                        collared.map(|(id, p)| (id, p, p.distance(target))).or_else(|| {
+                            points
+                                .into_iter()
+                                .map(|(id, p)| (id, p, p.distance(target)))
+                                .filter(|(_, _, d)| *d < h.match_radius_m)
+                                .min_by(|a, b| a.2.total_cmp(&b.2))
+                        })
                     }
                     _ => None,
                 };
+                let at_standoff = target.is_some_and(|p| {
+                    standoff_point(area, p, h.standoff_m).distance(vs.position_m.truncate())
+                        < h.acquire_within_m
+                });
                 if let Some((id, p, d)) = matched {
                     sortie.target_track = Some(id);
                     sortie.herd_tracks = vec![id];
@@ -671,23 +723,62 @@ fn advance(
                         "target_acquired",
                         format!("track {id}, {d:.1} m from the tag's predicted position"),
                     );
-                } else if elapsed > h.acquire_timeout_s {
+                } else if tag_fresh && at_standoff && elapsed > h.tag_only_after_s {
+                    // The camera finds nothing the collar vouches for: herd on the collar while
+                    // the camera keeps looking.
+                    sortie.target_track = None;
+                    sortie.herd_tracks.clear();
+                    sortie.herd = None;
+                    sortie.tag_stale_reported = false;
+                    goal = Some(ServoGoal {
+                        track_ids: Vec::new(),
+                        standoff_m: h.standoff_m,
+                        unseen_members_m: Vec::new(),
+                    });
+                    t.go(
+                        sortie,
+                        MissionState::Herd,
+                        "herd_on_tag",
+                        format!("no track matched in {elapsed:.0} s; the collar's fix is {tag_age:.1} s old: herding on the tag"),
+                    );
+                } else if elapsed > h.acquire_timeout_s && !tag_fresh {
                     t.go(
                         sortie,
                         MissionState::Return,
                         "target_not_found",
-                        format!("nothing matched the tag in {elapsed:.0} s"),
+                        format!("nothing matched the tag in {elapsed:.0} s and the collar is silent ({tag_age:.0} s)"),
                     );
                 }
             }
             MissionState::Herd => {
-                // The herd's tracks, around the target (or its nearest successor).
+                let tag_age = tag_age_s(sortie, now);
+                let tag_fresh = tag_age <= f64::from(h.tag_stale_after_s);
+                let mut sighted: Vec<(u64, Vec2)> = Vec::new();
+                // The herd's tracks, around the target (or its nearest successor, or the track the
+                // collar vouches for).
                 if let (Some(frame), Some(cam)) = (&latest_tracks, &camera) {
                     let points = track_points(frame, cam, &vs, servo_height(&servo_cfg));
-                    let anchor = sortie.herd.map(|e| e.position_m);
+                    let seen_lately =
+                        sortie.herd.filter(|e| now - e.stamp_s < f64::from(h.lost_target_after_s));
+                    let collar_point =
+                        sortie.estimate.as_ref().filter(|_| tag_fresh).map(|e| e.collar_at(now));
+                    let anchor = seen_lately.map(|e| e.position_m).or(collar_point);
                     let target_point =
                         points.iter().find(|(id, _)| Some(*id) == sortie.target_track).map(|p| p.1);
+                    let collared = || {
+                        let e = sortie.estimate.as_ref().filter(|_| tag_fresh)?;
+                        let range =
+                            collar_point.map_or(h.standoff_m, |c| c.distance(vs.position_m.truncate()));
+                        let id = e.collared_track(&points, now, range, h.collar_gate_sigmas)?;
+                        points.iter().find(|p| p.0 == id).copied()
+                    };
                     let centre = target_point.or_else(|| {
+                        collared().map(|(id, p)| {
+                            sortie.target_track = Some(id);
+                            p
+                        })
+                    });
+                    let centre = centre.or_else(|| {
                         anchor.and_then(|a| {
                             points
                                 .iter()
@@ -703,6 +794,7 @@ fn advance(
                         let herd: Vec<&(u64, Vec2)> =
                             points.iter().filter(|(_, p)| p.distance(centre) < h.herd_radius_m).collect();
                         sortie.herd_tracks = herd.iter().map(|x| x.0).collect();
+                        sighted = herd.iter().map(|x| **x).collect();
                         if h.framing {
                             let boxes: Vec<PixelBox> = frame
                                 .tracks
@@ -769,8 +861,35 @@ fn advance(
                         }
                         _ => HerdEstimate { position_m: p, stamp_s: cmd.stamp_s, ..HerdEstimate::default() },
                     });
+                    if let Some(estimate) = sortie.estimate.as_mut() {
+                        estimate.update_camera(p, e.range_m, &sighted, cmd.stamp_s);
+                    }
                 }
                 let seen_age = sortie.herd.map_or(f64::INFINITY, |e| now - e.stamp_s);
+                // What is sensed of the herd, and each change of it, with its reason.
+                let sensing =
+                    Sensing::from_ages(seen_age, tag_age, h.lost_target_after_s, h.tag_stale_after_s);
+                let from = sortie.sensing.unwrap_or(if seen_age.is_finite() {
+                    Sensing::CameraAndTag
+                } else {
+                    Sensing::TagOnly
+                });
+                if sortie.sensing != Some(sensing) {
+                    if sortie.sensing.is_some() || sensing != from {
+                        t.events.write(MissionEvent {
+                            stamp_s: now,
+                            kind: format!("sensing_{}", sensing.name()),
+                            reason: sensing.reason(from, seen_age, tag_age),
+                        });
+                    }
+                    sortie.sensing = Some(sensing);
+                }
+                if sensing != Sensing::Neither {
+                    sortie.neither_since_s = None;
+                } else if sortie.neither_since_s.is_none() {
+                    sortie.neither_since_s = Some(now);
+                }
+                let neither_for = sortie.neither_since_s.map_or(0.0, |t0| now - t0);
                 // Tags: fresh fixes, or the visual estimate once they are stale.
                 let stale = |tag: &u16| {
                     sortie
@@ -787,9 +906,16 @@ fn advance(
                         reason: "tag reports are stale: herding on the visual target".into(),
                     });
                 }
-                // The herd's stragglers as seen must be out too, not only its collars.
-                let rear_out =
-                    sortie.herd_rear.is_none_or(|(rear, at)| now - at > 1.0 || rear >= h.expel_margin_m);
+                // The herd's stragglers as seen must be out too, not only its collars; with none
+                // of them in view, the collars must be out by the family's depth as well.
+                let rear_seen = sortie.herd_rear.filter(|(_, at)| now - *at <= 1.0);
+                let rear_out = rear_seen.is_none_or(|(rear, _)| rear >= h.expel_margin_m);
+                let collar_margin = if rear_seen.is_some() {
+                    h.expel_margin_m
+                } else {
+                    let behind = sortie.estimate.as_ref().and_then(|e| e.rear_behind_collar_m).unwrap_or(0.0);
+                    h.expel_margin_m + h.unseen_rear_allowance_m.max(behind)
+                };
                 let expelled = rear_out
                     && sortie.herd_tags.iter().all(|tag| {
                         let fresh = sortie
@@ -804,20 +930,23 @@ fn advance(
                             }
                         };
                         estimate.is_some_and(|(p, v)| {
-                            is_expelled(area, p, v, h.expel_margin_m, h.expel_outward_speed_m_s)
+                            let margin = if fresh.is_some() { collar_margin } else { h.expel_margin_m };
+                            is_expelled(area, p, v, margin, h.expel_outward_speed_m_s)
                         })
                     });
                 if expelled {
                     sortie.expelled_at_s = Some(now);
                     t.go(sortie, MissionState::Return, "expelled", format!("every tagged elephant of the herd is {:.0} m beyond the boundary and moving away", h.expel_margin_m));
-                } else if seen_age > f64::from(h.lost_target_after_s) {
+                } else if neither_for > f64::from(h.neither_hold_s) {
                     sortie.target_track = None;
                     sortie.herd_tracks.clear();
                     t.go(
                         sortie,
                         MissionState::Acquire,
                         "target_lost",
-                        format!("target unseen for {seen_age:.1} s: re-acquire from GPS"),
+                        format!(
+                            "target unseen for {seen_age:.1} s and the collar silent for {tag_age:.1} s: climb to search from the last estimate"
+                        ),
                     );
                 } else {
                     goal = Some(ServoGoal {
@@ -919,10 +1048,14 @@ fn command(
                 } else {
                     standoff_point(area, p, h.standoff_m)
                 };
-                fly_to(c, &vs, point.extend(h.herd_altitude_m), false, Facing::Toward(p))
+                // Without the collar the search climbs for a wider view.
+                let tag_fresh = tag_age_s(&sortie, now) <= f64::from(h.tag_stale_after_s);
+                let height = if tag_fresh { h.herd_altitude_m } else { h.search_altitude_m };
+                fly_to(c, &vs, point.extend(height), false, Facing::Toward(p))
             }
             None => VelocityCommand::HOLD,
         },
+        MissionState::Herd if sortie.sensing == Some(Sensing::Neither) => VelocityCommand::HOLD,
         MissionState::Herd => {
             let dt = step.dt_s as f32;
             herd_command(c, &sortie, &vs, area, servo.as_ref(), target, (&mut *orbit_integral, dt))
@@ -963,13 +1096,16 @@ fn herd_command(
     let Some(centre) = target else { return VelocityCommand::HOLD };
     let point = standoff_point(area, centre, h.standoff_m);
     let fresh = servo.filter(|s| s.errors.is_some() && s.seen_age_s < f64::from(h.lost_target_after_s));
-    let Some(servo) = fresh else {
-        return fly_to(c, vs, point.extend(h.herd_altitude_m), false, Facing::Toward(centre));
-    };
     let heading = vs.heading_rad;
     let drone = vs.position_m.truncate();
     let radial = (drone - centre).normalize_or(-outward(area, centre));
     let phi = bearing_error(area, centre, drone);
+    let Some(servo) = fresh else {
+        return match sortie.estimate.as_ref() {
+            Some(e) => hold_on_estimate(c, vs, area, centre, e.velocity_m_s()),
+            None => fly_to(c, vs, point.extend(h.herd_altitude_m), false, Facing::Toward(centre)),
+        };
+    };
     // The integral only once the drone is nearly round (the orbit of an arrival behind the
     // herd must not wind it up): it takes up a steady wind's share of the tangential error.
     let arc_m = phi * h.standoff_m;
@@ -992,6 +1128,35 @@ fn herd_command(
         up_m_s: up,
         yaw_rate_rad_s: servo.yaw_rate_rad_s,
     }
+}
+
+/// The stand-off held on the fused estimate when the camera does not see the herd: the range
+/// held at `estimate_gain · (d − R)` along the herd→drone line, the move around the herd onto the
+/// stand-off bearing as in [`herd_command`] (so the drone never cuts across the herd), the herd's
+/// estimated velocity fed forward, the nose toward the herd so the camera keeps looking.
+fn hold_on_estimate(
+    c: &MissionConfig,
+    vs: &VehicleState,
+    area: &ehc_core::world::ProtectedArea,
+    centre: Vec2,
+    herd_velocity_m_s: Vec2,
+) -> VelocityCommand {
+    let h = &c.herd;
+    let drone = vs.position_m.truncate();
+    let radial = (drone - centre).normalize_or(-outward(area, centre));
+    let range = drone.distance(centre);
+    let phi = bearing_error(area, centre, drone);
+    let radial_speed = h.estimate_gain * (h.standoff_m - range);
+    let tangential = h.orbit_gain * phi * h.standoff_m;
+    let correction =
+        (radial * radial_speed + radial.perp() * tangential).clamp_length_max(c.cruise_speed_m_s);
+    let velocity = herd_velocity_m_s * h.feed_forward + correction;
+    let (forward, right) = to_body(velocity, vs.heading_rad);
+    let up = (c.altitude_gain * (h.herd_altitude_m - vs.position_m.z))
+        .clamp(-c.vertical_speed_m_s, c.vertical_speed_m_s);
+    let wanted = crate::guidance::compass_of(centre - drone);
+    let yaw_rate = c.heading_gain * crate::guidance::wrap(wanted - vs.heading_rad);
+    VelocityCommand { forward_m_s: forward, right_m_s: right, up_m_s: up, yaw_rate_rad_s: yaw_rate }
 }
 
 #[cfg(test)]

@@ -48,9 +48,11 @@ pub mod failsafe;
 pub mod ground_base;
 pub mod guidance;
 pub mod herd_config;
+pub mod herd_estimate;
 pub mod herd_memory;
 pub mod herd_mission;
 pub mod herding;
+pub mod sensing;
 pub mod waypoints;
 
 pub use ground_base::{GroundBase, GroundBaseConfig, GroundBasePlugin, GroundBaseSystems};

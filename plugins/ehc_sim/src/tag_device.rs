@@ -52,6 +52,10 @@ pub struct BeaconConfig {
 pub struct TagsConfig {
     /// Who wears a collar.
     pub collared: Collared,
+    /// The matriarchs' collars are dead from the start (flat bank, broken strap): they never
+    /// report, whoever else is collared.
+    #[serde(default)]
+    pub matriarch_collars_dead: bool,
     /// Reports per second while awake, Hz.
     pub report_rate_hz: f32,
     /// Asleep: one beacon listen per this period, seconds.
@@ -246,6 +250,7 @@ pub(crate) mod tests {
     pub(crate) fn config() -> TagsConfig {
         TagsConfig {
             collared: Collared::Matriarchs,
+            matriarch_collars_dead: false,
             report_rate_hz: 1.0,
             listen_period_s: 5.0,
             last_fix_age_at_start_s: 1e6,

@@ -117,6 +117,7 @@ fn run_collars(
                     Collared::Matriarchs => e.is_matriarch,
                     Collared::None => false,
                 })
+                .filter(|e| !(e.is_matriarch && tags.config.matriarch_collars_dead))
                 .map(|e| Collar {
                     elephant_id: e.id,
                     tag_id: tag_id_of_elephant(e.id),
