@@ -44,7 +44,7 @@ pub struct CampaignConfig {
     pub radio_base_loss: [f32; 2],
     /// Share of runs whose matriarch's collar is dead from the start: the family then wears a
     /// collar on every other member (`sim.tags.collared = "all"`), and the drone is sent to one
-    /// of those, wherever it walks in the family.
+    /// of those, wherever it walks in the family. Lone elephants (herd size 1) keep theirs.
     #[serde(default)]
     pub collar_loss_share: f32,
 }
@@ -112,7 +112,8 @@ pub fn randomized(base: &EhcConfig, seed: u64, index: u64) -> (EhcConfig, RunDra
     let wind_dir = rng.random_range(0.0..std::f32::consts::TAU);
     let gust = draw(&mut rng, c.gust_std_m_s);
     let loss = draw(&mut rng, c.radio_base_loss);
-    let collar_dead = c.collar_loss_share > 0.0 && rng.random::<f32>() < c.collar_loss_share;
+    // A lone elephant whose only collar is dead raises no intrusion at all: nothing to herd.
+    let collar_dead = c.collar_loss_share > 0.0 && rng.random::<f32>() < c.collar_loss_share && size >= 2;
     let mut cfg = base.clone();
     cfg.core.seed = run_seed;
     let centre = base.world.protected_area.centroid();

@@ -10,6 +10,7 @@ fn runs_are_drawn_from_the_campaign_ranges_and_repeat_for_a_seed() {
     let cfg = load_scenario(None).unwrap();
     let c = &cfg.campaign;
     let mut sizes = std::collections::BTreeSet::new();
+    let mut dead = 0;
     for i in 0..200 {
         let (run, draw) = randomized(&cfg, 7, i);
         assert_eq!(run.core.seed, 7 + i);
@@ -22,9 +23,20 @@ fn runs_are_drawn_from_the_campaign_ranges_and_repeat_for_a_seed() {
         let wind = Vec2::new(run.sim.wind.steady_m_s[0], run.sim.wind.steady_m_s[1]).length();
         assert!(wind <= c.wind_speed_m_s[1] + 1e-3);
         assert!((c.radio_base_loss[0]..=c.radio_base_loss[1]).contains(&run.sim.radio.base_loss));
+        assert_eq!(run.sim.tags.matriarch_collars_dead, draw.matriarch_collar_dead);
+        if draw.matriarch_collar_dead {
+            dead += 1;
+            assert!(h.size >= 2 && run.sim.tags.collared == ehc_sim::tag_device::Collared::All);
+        }
         assert_eq!(randomized(&cfg, 7, i).1, draw, "the same seed draws the same run");
     }
     assert_eq!(sizes.len(), 12, "every herd size 1-12 is drawn: {sizes:?}");
+    // The share of dead matriarch collars, less the lone elephants (1 in 12) that keep theirs.
+    let expected = 200.0 * c.collar_loss_share * 11.0 / 12.0;
+    assert!(
+        (f64::from(dead) - f64::from(expected)).abs() < 15.0,
+        "{dead} dead collars of 200, expected ~{expected}"
+    );
 }
 
 use bevy::math::Vec2;

@@ -2,8 +2,10 @@
 //!
 //! ```text
 //! Idle ─dispatch→ Takeoff ─at cruise height→ Transit ─near the tag→ Acquire ─target matched→ Herd
-//!   ↑                                                   ↑   (search circle; timeout → Return) │
-//!   │                                                   └────────── target lost ─────────────┤
+//!   ↑                                                   ↑   (search circle;    or collar only │
+//!   │                                                   │    timeout with the collar silent   │
+//!   │                                                   │    → Return)                        │
+//!   │                                                   └── neither camera nor collar ────────┤
 //! Land ←─over home── Return ←──────────── expelled / low battery / geofence ─────────────────┘
 //! LinkLost: the flight controller stopped answering; its own failsafe flies (hold, land).
 //! Yielded: the flight controller left the mode the autonomy flies in (a pilot took over, or its
@@ -20,8 +22,12 @@
 //! * **Acquire** descends to the herding height at that point, facing the predicted position,
 //!   and picks the confirmed elephant track whose ground point (the box centre on the plane at
 //!   the target's height, through the camera's geometry) is nearest the prediction, within
-//!   `match_radius_m`. Nothing after `search_after_s`: it circles the prediction at the stand-off
-//!   distance, facing in. Nothing after `acquire_timeout_s`: Return.
+//!   `match_radius_m`; while the collar is fresh, the track the collar gates
+//!   ([`HerdFilter::collared_track`]) is preferred. Nothing after `search_after_s`: it circles the
+//!   prediction at the stand-off distance, facing in (at `search_altitude_m` once the collar is
+//!   silent). Nothing after `tag_only_after_s` while the collar's fix is fresh and the drone is at
+//!   the stand-off: Herd on the collar (`herd_on_tag`). Nothing after `acquire_timeout_s` with the
+//!   collar silent: Return.
 //! * **Herd**: the target and every track within `herd_radius_m` of it are the herd; the visual
 //!   servo (`ehc_pid`) keeps their centroid centred at the stand-off range; a lateral term (with
 //!   an integral for a steady cross wind) moves the drone around the herd onto the protected
@@ -38,6 +44,16 @@
 //!   `expel_margin_m` beyond the boundary and moving away (tag fix while fresh; the visual
 //!   estimate once the collar sleeps: "tag stale → stay on the visual target"), and so is the
 //!   rearmost elephant the camera sees (collars are on matriarchs; the family trails behind).
+//! * **One estimate, and modes** ([`crate::herd_estimate`], [`crate::sensing`]): from the dispatch
+//!   on, the target collar's fixes and, while herding, the camera's herd centre feed one Kalman
+//!   estimate (centre, velocity, the collar's offset from the centre, members, extent). While
+//!   herding, the mode follows what is fresh, each change a `sensing_<mode>` event with its
+//!   reason: camera and tag (the servo; the collar gates which track is the collared one), tag
+//!   only (the stand-off held from the estimate, [`hold_on_estimate`], the sound on, the nose and
+//!   camera on the herd), camera only (the servo alone), neither (hover for `neither_hold_s`, then
+//!   `target_lost` → Acquire, searching higher). With none of the family in view the collars must
+//!   be out by `expel_margin_m` plus the family's depth (`unseen_rear_allowance_m`, or the rear
+//!   the camera last saw behind the collar).
 //! * **Failsafes** (checked in Takeoff, Transit, Acquire and Herd): battery reserve → Return;
 //!   geofence → hold, then Return; no vehicle state for `fc_link_timeout_s` → LinkLost; and in
 //!   any airborne state a battery under `battery_critical` → Land where the drone is (PX4's
@@ -936,7 +952,7 @@ fn advance(
                     });
                 if expelled {
                     sortie.expelled_at_s = Some(now);
-                    t.go(sortie, MissionState::Return, "expelled", format!("every tagged elephant of the herd is {:.0} m beyond the boundary and moving away", h.expel_margin_m));
+                    t.go(sortie, MissionState::Return, "expelled", format!("every tagged elephant of the herd is {collar_margin:.0} m beyond the boundary and moving away"));
                 } else if neither_for > f64::from(h.neither_hold_s) {
                     sortie.target_track = None;
                     sortie.herd_tracks.clear();

@@ -5,8 +5,9 @@
 //! * the **herding mission** ([`herd_mission`]): the paper's state machine as Bevy `States`
 //!   (Idle → Takeoff → Transit → Acquire → Herd → Return → Land, plus LinkLost), dispatched by
 //!   the ground base, herding with the visual servo of `ehc_pid` on the geometry of [`herding`]
-//!   and the memory of members out of view of [`herd_memory`], guarded by the failsafes of
-//!   [`failsafe`] (battery reserve, geofence, link loss);
+//!   and the memory of members out of view of [`herd_memory`], on one estimate of the herd from
+//!   collar and camera ([`herd_estimate`]) and in the mode of what it senses ([`sensing`]),
+//!   guarded by the failsafes of [`failsafe`] (battery reserve, geofence, link loss);
 //! * a **scripted waypoint mission** ([`waypoints`], `mode = "waypoints"`) for patrols and tests.
 //!
 //! It also holds the **ground base** ([`ground_base`]): the farm station's geofence that turns
@@ -28,7 +29,7 @@
 //!
 //! # Configuration
 //! `[mission]` ([`MissionConfig`]): `mode`, guidance (cruise speed, gains), `[mission.herd]`
-//! ([`HerdConfig`]), `[mission.failsafe]` ([`FailsafeConfig`]), `[[mission.waypoints]]`;
+//! ([`HerdConfig`], with `[mission.herd.estimate]`), `[mission.failsafe]` ([`FailsafeConfig`]), `[[mission.waypoints]]`;
 //! `[ground_base]` ([`GroundBaseConfig`]): geofence margins, herds.
 //!
 //! # Example
