@@ -891,6 +891,11 @@ fn advance(
                     Sensing::TagOnly
                 });
                 if sortie.sensing != Some(sensing) {
+                    if !sensing.camera() {
+                        // The formation the members out of view were remembered by is no longer
+                        // seen: their predictions would go stale where they were lost.
+                        sortie.herd_memory.clear();
+                    }
                     if sortie.sensing.is_some() || sensing != from {
                         t.events.write(MissionEvent {
                             stamp_s: now,
