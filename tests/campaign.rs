@@ -71,3 +71,29 @@ fn a_ci_sized_campaign_expels_95_percent_safely() {
     assert_eq!(json["runs"], 20);
     assert_eq!(json["per_run"].as_array().unwrap().len(), 20);
 }
+
+/// The hand-fitted stand-in for a detector fitted to real aerial photographs (about a fifth of
+/// the elephants found at the herding geometry, scored 0.58-0.79): the camera rarely confirms a
+/// track, and the mission herds mostly on the collar.
+const HONEST_DETECTOR: &str = "[detector.simulated]\np_max = 0.70\nsize_50_px = 95.0\nsize_width_px = 15.0\nscore_max = 0.75\nscore_noise_std = 0.08\nbox_jitter_std = 0.08\n";
+
+#[test]
+fn a_ci_sized_campaign_under_an_honest_detector_expels_safely_on_the_collar() {
+    let base =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenarios/default.toml")).unwrap();
+    let cfg = common::config_from("campaign-honest", &format!("{base}\n{HONEST_DETECTOR}"));
+    let options = CampaignOptions { runs: 20, seed: 300, jobs: 2, out_dir: None, progress: false };
+    let s = run_campaign(&cfg, &options).unwrap().summary;
+    assert_eq!((s.runs, s.errors), (20, 0), "{s:#?}");
+    // Regression bounds at what the collar-led herding reaches (20 of 20 on these seeds; 99 of
+    // 100 on seeds 1-100, the one a family that stopped reacting to the sound).
+    assert!(s.success_rate >= 0.95, "{} of 20 expelled: {:#?}", s.expelled, s.per_run);
+    assert!(s.median_time_to_expel_s.unwrap() <= 300.0, "{s:#?}");
+    assert!(s.min_distance_m.unwrap() >= 10.0, "{s:#?}");
+    assert_eq!((s.crashes, s.below_reserve), (0, 0), "{s:#?}");
+    // On the collar alone the drone holds the stand-off from the matriarch's fix less the offset
+    // it learnt: metres from the ideal point, not the camera's sub-metre (a median of 6.4 m on
+    // seeds 1-100).
+    let error = s.median_standoff_error_m.unwrap();
+    assert!(error <= 8.0, "median stand-off error {error} m: {:#?}", s.per_run);
+}
