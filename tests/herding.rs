@@ -40,15 +40,13 @@ fn position_of_event(r: &RunReport, kind: &str) -> usize {
     kinds(r).iter().position(|k| *k == kind).unwrap_or_else(|| panic!("no {kind} in {:?}", kinds(r)))
 }
 
-#[test]
-fn the_default_sortie_expels_the_family_and_lands_home() {
-    let cfg = load_scenario(None).unwrap();
-    let r = run(&cfg);
-    assert_safe(&r);
+/// Checks of a sortie that expelled its family and landed home; `found` is how Acquire ended.
+fn assert_expelled_sortie(r: &RunReport, found: &str) {
+    assert_safe(r);
     // The whole sortie, in order, every transition with its reason.
-    let order = ["dispatch", "transit", "acquire", "target_acquired", "expelled", "land", "landed"];
-    let at: Vec<usize> = order.iter().map(|k| position_of_event(&r, k)).collect();
-    assert!(at.windows(2).all(|w| w[0] < w[1]), "{:?}", kinds(&r));
+    let order = ["dispatch", "transit", "acquire", found, "expelled", "land", "landed"];
+    let at: Vec<usize> = order.iter().map(|k| position_of_event(r, k)).collect();
+    assert!(at.windows(2).all(|w| w[0] < w[1]), "{:?}", kinds(r));
     assert!(r.mission_events.iter().all(|e| e.reason.contains(" → ")), "{:#?}", r.mission_events);
     let o = &r.outcome;
     assert!(o.expelled, "{o:?}");
@@ -56,13 +54,34 @@ fn the_default_sortie_expels_the_family_and_lands_home() {
     let t = o.time_to_expel_s.unwrap();
     assert!(t > 30.0 && t < 600.0, "{t}");
     assert!(o.herding_s > 30.0, "{o:?}");
-    // Held within 1 m of the ideal stand-off point for most of the herding (94% and a mean
-    // distance of 0.55 m here).
-    assert!(o.trajectory_match.unwrap() >= 0.9 && o.mean_standoff_error_m.unwrap() < 1.0, "{o:?}");
     assert!(o.battery_min >= o.battery_reserve, "{o:?}");
     assert_eq!(o.final_state, "Idle");
     assert!(o.failsafes.is_empty(), "{:?}", o.failsafes);
     assert_eq!(o.elephants_inside_at_end, 0);
+}
+
+#[test]
+fn the_default_sortie_expels_the_family_and_lands_home() {
+    // The detector as measured on real elephants: the camera confirms a track now and then, and
+    // loses it; the drone herds on the collar in between (`sensing_tag_only`) and expels the
+    // family all the same.
+    let r = run(&load_scenario(None).unwrap());
+    assert_expelled_sortie(&r, "target_acquired");
+    assert!(kinds(&r).contains(&"sensing_tag_only"), "{:?}", kinds(&r));
+    // Held metres from the ideal stand-off point (a mean of 13 m here): the matriarch's collar
+    // is not the family's centre and the camera sees too little of the family to say where that
+    // is. A regression bound.
+    assert!(r.outcome.mean_standoff_error_m.unwrap() < 16.0, "{:?}", r.outcome);
+}
+
+#[test]
+fn with_a_clear_camera_the_drone_holds_the_ideal_standoff_point() {
+    let r = run(&default_with("clear-camera", CLEAR_CAMERA));
+    assert_expelled_sortie(&r, "target_acquired");
+    // Held within a metre of the ideal stand-off point on average (0.81 m here; within 1 m 68%
+    // of the time: the fitted detector's loose boxes remain).
+    let o = &r.outcome;
+    assert!(o.trajectory_match.unwrap() >= 0.6 && o.mean_standoff_error_m.unwrap() < 1.0, "{o:?}");
 }
 
 #[test]
@@ -84,7 +103,7 @@ fn low_battery_returns_home_with_the_reserve() {
 fn a_lost_camera_leaves_the_drone_herding_on_the_collar() {
     // The camera dies while herding: the drone holds the stand-off from the fused estimate (the
     // collar less the offset the camera taught it), the sound on, and still expels the family.
-    let cfg = default_with("camera-lost", "[sim.faults]\ncamera_lost_at_s = 150.0\n");
+    let cfg = default_with("camera-lost", &format!("{CLEAR_CAMERA}[sim.faults]\ncamera_lost_at_s = 150.0\n"));
     let r = run(&cfg);
     assert_safe(&r);
     let i = position_of_event(&r, "sensing_tag_only");
@@ -99,7 +118,7 @@ fn a_lost_camera_leaves_the_drone_herding_on_the_collar() {
 #[test]
 fn stale_tags_leave_the_drone_on_the_visual_target() {
     // The collars' radio fails once the family is found: the drone herds on what it sees.
-    let cfg = default_with("radio-lost", "[sim.faults]\nradio_lost_at_s = 135.0\n");
+    let cfg = default_with("radio-lost", &format!("{CLEAR_CAMERA}[sim.faults]\nradio_lost_at_s = 135.0\n"));
     let r = run(&cfg);
     assert_safe(&r);
     let stale = position_of_event(&r, "tag_stale");
@@ -118,7 +137,9 @@ fn with_neither_camera_nor_collar_the_drone_holds_climbs_to_search_then_returns(
     // returns.
     let cfg = default_with(
         "both-lost",
-        "[sim.faults]\nradio_lost_at_s = 135.0\ncamera_lost_at_s = 160.0\n[mission.herd]\nacquire_timeout_s = 40.0\nsearch_altitude_m = 40.0\n",
+        &format!(
+            "{CLEAR_CAMERA}[sim.faults]\nradio_lost_at_s = 135.0\ncamera_lost_at_s = 160.0\n[mission.herd]\nacquire_timeout_s = 40.0\nsearch_altitude_m = 40.0\n"
+        ),
     );
     let r = run(&cfg);
     assert_safe(&r);
@@ -226,20 +247,10 @@ fn sortie_heights_outside_the_geofence_are_a_config_error() {
     assert!(err.contains("mission.herd.cruise_altitude_m") && err.contains("bad.toml"), "{err}");
 }
 
-/// The hand-fitted stand-in for a detector fitted to real aerial photographs: about a fifth of
-/// the elephants found at the herding geometry, scored 0.58-0.79.
-const HONEST_DETECTOR: &str = "[detector.simulated]\np_max = 0.70\nsize_50_px = 95.0\nsize_width_px = 15.0\nscore_max = 0.75\nscore_noise_std = 0.08\nbox_jitter_std = 0.08\n";
-
-#[test]
-fn a_camera_that_sees_little_still_expels_the_family_on_the_collar() {
-    let cfg = default_with("honest", HONEST_DETECTOR);
-    let r = run(&cfg);
-    assert_safe(&r);
-    let k = kinds(&r);
-    assert!(!k.contains(&"target_not_found"), "{k:?}");
-    assert!(r.outcome.expelled && r.outcome.expelled_min_outside_m.unwrap() >= 280.0, "{:?}", r.outcome);
-    assert!(r.outcome.battery_min >= r.outcome.battery_reserve, "{:?}", r.outcome);
-}
+/// A camera that sees the whole family at the herding geometry (recall 98% from 20 network px,
+/// scores ~0.95): what the detector would need to confirm tracks every few frames. The forced
+/// camera and collar losses below need the camera to have had the herd first.
+const CLEAR_CAMERA: &str = "[detector.simulated.oblique_aerial]\np_max = 0.98\nsize_50_px = 20.0\nscore_logit_at_64px = 3.0\nscore_logit_std = 0.3\n";
 
 #[test]
 fn a_dead_matriarch_collar_is_herded_on_another_members_collar() {
@@ -297,20 +308,24 @@ fn rms(v: impl Iterator<Item = f32>) -> f32 {
 #[test]
 fn the_fused_estimate_is_no_worse_than_the_better_sensor_over_a_sortie() {
     // Camera and collar: over the steps where both measured the herd.
-    let both = estimate_errors(&load_scenario(None).unwrap());
+    let both = estimate_errors(&default_with("estimate-both", CLEAR_CAMERA));
     let steps = || both.iter().filter(|s| s.0 == Sensing::CameraAndTag && s.2.is_some() && s.3.is_some());
     let (fused, camera, collar) =
         (rms(steps().map(|s| s.1)), rms(steps().filter_map(|s| s.2)), rms(steps().filter_map(|s| s.3)));
     assert!(fused <= camera.min(collar) * 1.05, "fused {fused} m, camera {camera} m, collar {collar} m");
     // Collar only (the camera lost): the collar less the offset learnt beats the collar itself.
-    let tag_only =
-        estimate_errors(&default_with("estimate-camera-lost", "[sim.faults]\ncamera_lost_at_s = 150.0\n"));
+    let tag_only = estimate_errors(&default_with(
+        "estimate-camera-lost",
+        &format!("{CLEAR_CAMERA}[sim.faults]\ncamera_lost_at_s = 150.0\n"),
+    ));
     let steps = || tag_only.iter().filter(|s| s.0 == Sensing::TagOnly && s.3.is_some());
     let (fused, collar) = (rms(steps().map(|s| s.1)), rms(steps().filter_map(|s| s.3)));
     assert!(fused <= collar, "tag only: fused {fused} m, collar {collar} m");
     // Camera only (the collars' radio lost): no worse than the camera's own.
-    let camera_only =
-        estimate_errors(&default_with("estimate-radio-lost", "[sim.faults]\nradio_lost_at_s = 135.0\n"));
+    let camera_only = estimate_errors(&default_with(
+        "estimate-radio-lost",
+        &format!("{CLEAR_CAMERA}[sim.faults]\nradio_lost_at_s = 135.0\n"),
+    ));
     let steps = || camera_only.iter().filter(|s| s.0 == Sensing::CameraOnly && s.2.is_some());
     let (fused, camera) = (rms(steps().map(|s| s.1)), rms(steps().filter_map(|s| s.2)));
     assert!(fused <= camera * 1.05, "camera only: fused {fused} m, camera {camera} m");

@@ -19,8 +19,10 @@
 //!   with the collar alone, the centre is the collar less the offset last learnt.
 //! * **Camera**: the ground points of the herd's tracks (box centres through the camera model),
 //!   their mean (with the members remembered out of view) a measurement `z = p + w` of noise
-//!   `σ = camera_std_m + camera_std_per_m·R` at horizontal range `R` (a pixel's footprint and the
-//!   box's jitter grow with range).
+//!   `σ = camera_std_m + camera_std_per_m·R + member_spread_m/√n` at horizontal range `R` with
+//!   `n` members counted (a pixel's footprint and the box's jitter grow with range; the mean of
+//!   the few members a weak detector finds is off the family's centre by about the members'
+//!   spread over √n).
 //!
 //! Seeing both sensors teaches the filter the offset, so when the camera loses the family the
 //! centre it holds the stand-off from is the collar less that offset, not the collar itself.
@@ -57,6 +59,9 @@ pub struct EstimateNoise {
     pub camera_std_m: f32,
     /// Camera centre noise growth with range, metres per metre.
     pub camera_std_per_m: f32,
+    /// Spread of a family's members about its centre, metres (1σ per axis): the camera's centre
+    /// from `n` members is off by this over √n.
+    pub member_spread_m: f32,
 }
 
 impl Default for EstimateNoise {
@@ -69,6 +74,7 @@ impl Default for EstimateNoise {
             collar_latency_s: 0.05,
             camera_std_m: 0.3,
             camera_std_per_m: 0.02,
+            member_spread_m: 0.0,
         }
     }
 }
@@ -82,6 +88,7 @@ impl ehc_core::config::Validate for EstimateNoise {
         v.range("collar_latency_s", self.collar_latency_s.into(), 0.0, 10.0);
         v.range("camera_std_m", self.camera_std_m.into(), 0.01, 50.0);
         v.range("camera_std_per_m", self.camera_std_per_m.into(), 0.0, 1.0);
+        v.range("member_spread_m", self.member_spread_m.into(), 0.0, 100.0);
     }
 }
 
@@ -174,7 +181,7 @@ impl HerdFilter {
     /// Advance the estimate to `now_s` (nothing if it is not later).
     pub fn predict(&mut self, now_s: f64) {
         let dt = now_s - self.stamp_s;
-        if !(dt > 0.0) || !dt.is_finite() {
+        if !dt.is_finite() || dt <= 0.0 {
             return;
         }
         for x in &mut self.x {
@@ -201,7 +208,7 @@ impl HerdFilter {
 
     /// Fold in a collar fix at `fix_m` received at `stamp_s` with dilution `hdop`.
     pub fn update_collar(&mut self, fix_m: Vec2, hdop: f32, stamp_s: f64) {
-        if !fix_m.is_finite() || !(hdop > 0.0) || !stamp_s.is_finite() {
+        if !fix_m.is_finite() || hdop.is_nan() || hdop <= 0.0 || !stamp_s.is_finite() {
             return;
         }
         self.predict(stamp_s);
@@ -212,14 +219,26 @@ impl HerdFilter {
     }
 
     /// Fold in the camera's sighting of the herd: its centre `centre_m` (the mean of its members'
-    /// ground points and of those remembered out of view), seen from `range_m` at `stamp_s`, made
-    /// of the tracks `members` at ground points `member_points_m`.
-    pub fn update_camera(&mut self, centre_m: Vec2, range_m: f32, members: &[(u64, Vec2)], stamp_s: f64) {
+    /// ground points and of those remembered out of view, `counted` in all), seen from `range_m`
+    /// at `stamp_s`, its seen tracks `members` (id, ground point).
+    pub fn update_camera(
+        &mut self,
+        centre_m: Vec2,
+        range_m: f32,
+        counted: usize,
+        members: &[(u64, Vec2)],
+        stamp_s: f64,
+    ) {
         if !centre_m.is_finite() || !range_m.is_finite() || !stamp_s.is_finite() {
             return;
         }
         self.predict(stamp_s);
-        let sigma = f64::from(self.noise.camera_std_m + self.noise.camera_std_per_m * range_m.max(0.0));
+        let n = counted.max(members.len()).max(1) as f32;
+        let sigma = f64::from(
+            self.noise.camera_std_m
+                + self.noise.camera_std_per_m * range_m.max(0.0)
+                + self.noise.member_spread_m / n.sqrt(),
+        );
         self.update([1.0, 0.0, 0.0], [f64::from(centre_m.x), f64::from(centre_m.y)], sigma * sigma);
         self.last_camera_s = Some(self.last_camera_s.map_or(stamp_s, |t| t.max(stamp_s)));
         if !members.is_empty() {
@@ -264,7 +283,7 @@ impl HerdFilter {
         let p = self.p;
         let ph: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| p[i][j] * h[j]).sum());
         let s = (0..3).map(|i| h[i] * ph[i]).sum::<f64>() + r;
-        if !(s > 0.0) || !s.is_finite() {
+        if !s.is_finite() || s <= 0.0 {
             return;
         }
         let k: [f64; 3] = std::array::from_fn(|i| ph[i] / s);
@@ -275,20 +294,8 @@ impl HerdFilter {
             }
         }
         // P − K·(H·P), kept symmetric.
-        let mut n = p;
-        for i in 0..3 {
-            for j in 0..3 {
-                n[i][j] = p[i][j] - k[i] * ph[j];
-            }
-        }
-        for i in 0..3 {
-            for j in 0..i {
-                let m = 0.5 * (n[i][j] + n[j][i]);
-                n[i][j] = m;
-                n[j][i] = m;
-            }
-        }
-        self.p = n;
+        let n: Mat3 = std::array::from_fn(|i| std::array::from_fn(|j| p[i][j] - k[i] * ph[j]));
+        self.p = std::array::from_fn(|i| std::array::from_fn(|j| 0.5 * (n[i][j] + n[j][i])));
     }
 }
 
@@ -322,7 +329,8 @@ mod tests {
     /// 60 s).
     fn rms_error(collar: bool, camera: bool, camera_gap: f64, seed: u64) -> f32 {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let noise = EstimateNoise::default();
+        // The camera here sees the whole family: its centre carries no subset's offset.
+        let noise = EstimateNoise { member_spread_m: 0.0, ..EstimateNoise::default() };
         let (c0, _) = truth(0.0);
         let mut f = HerdFilter::new(noise, c0, 20.0, 2.0, 0.0);
         let (mut sum, mut n) = (0.0f64, 0u32);
@@ -339,7 +347,7 @@ mod tests {
                 let range = 18.0;
                 let sigma = noise.camera_std_m + noise.camera_std_per_m * range;
                 let seen = c + Vec2::new(gauss(&mut rng), gauss(&mut rng)) * sigma;
-                f.update_camera(seen, range, &[(1, m), (2, c - (m - c))], t);
+                f.update_camera(seen, range, 2, &[(1, m), (2, c - (m - c))], t);
             }
             f.predict(t);
             if t > 20.0 {
@@ -385,7 +393,7 @@ mod tests {
             if k % 10 == 0 {
                 f.update_collar(c + offset, 1.0, t);
             }
-            f.update_camera(c, 18.0, &[(7, c + offset)], t);
+            f.update_camera(c, 18.0, 1, &[(7, c + offset)], t);
         }
         assert!((f.velocity_m_s() - v).length() < 0.05, "{:?}", f.velocity_m_s());
         assert!((f.collar_offset_m() - offset).length() < 0.2, "{:?}", f.collar_offset_m());
@@ -414,7 +422,7 @@ mod tests {
         let before = f.clone();
         f.update_collar(Vec2::new(f32::NAN, 0.0), 1.2, 31.0);
         f.update_collar(Vec2::ZERO, 0.0, 31.0);
-        f.update_camera(Vec2::new(0.0, f32::INFINITY), 10.0, &[], 31.0);
+        f.update_camera(Vec2::new(0.0, f32::INFINITY), 10.0, 0, &[], 31.0);
         assert_eq!(f, before);
         // An old report is folded in at the estimate's time with its age as latency.
         f.update_collar(Vec2::new(50.0, 50.0), 1.2, 10.0);

@@ -85,6 +85,35 @@ const ORBIT_INTEGRAL_WITHIN_RAD: f32 = 0.1745;
 /// COCO class id of an elephant.
 const ELEPHANT_CLASS: u16 = 21;
 
+/// An adult elephant's apparent size, `√(length·height)` metres (3.2 m long, 2.6 m at the
+/// shoulder: `[sim.elephants] half_extents_m`), for the detector's zoom on the collar.
+const ELEPHANT_SIZE_M: f32 = 2.9;
+
+/// Where the detector should look closely for the collared elephant: the collar's predicted
+/// point at `now` (its centre `height` m up) projected into `camera`'s frame from the vehicle in
+/// `state`, sized by the range (`ELEPHANT_SIZE_M` at that slant) and as uncertain as the
+/// estimate's collar point. `None` when the point is not in the frame.
+pub fn collar_focus(
+    estimate: &HerdFilter,
+    now: f64,
+    camera: &CameraGeometry,
+    state: &VehicleState,
+    height: f32,
+    tag_id: u16,
+) -> Option<FocusHint> {
+    let p = estimate.collar_at(now).extend(height);
+    let px = camera.project(p, state.position_m, state.attitude)?;
+    let inside =
+        px.x >= 0.0 && px.y >= 0.0 && px.x < camera.width_px as f32 && px.y < camera.height_px as f32;
+    let slant = camera.centre_world(state.position_m, state.attitude).distance(p).max(1.0);
+    inside.then(|| FocusHint {
+        center_px: px,
+        expected_size_px: camera.focal_px * ELEPHANT_SIZE_M / slant,
+        uncertainty_px: camera.focal_px * estimate.collar_std_m() / slant,
+        source_id: u64::from(tag_id),
+    })
+}
+
 /// The gimbal pitch (degrees) that frames a herd whose boxes are `boxes`, seen by `camera` at
 /// its current pitch: the herd's vertical extent (from the topmost box's top to the bottom-most
 /// box's bottom) is centred in the frame, so a member cut by the top or bottom edge is brought
@@ -277,6 +306,8 @@ pub struct Sortie {
     pub sensing: Option<Sensing>,
     /// When the herd was last sensed at all (camera or collar) while herding, seconds.
     pub neither_since_s: Option<f64>,
+    /// The newest camera frame's tracks: frame id and stamp.
+    pub latest_frame: Option<(u64, f64)>,
 }
 
 impl Sortie {
@@ -489,6 +520,9 @@ fn advance(
         }
     }
     let latest_tracks = tracks.read().last().cloned();
+    if let Some(frame) = &latest_tracks {
+        sortie.latest_frame = Some((frame.frame_id, frame.stamp_s));
+    }
     let latest_servo = servo.read().last().cloned();
     // A dispatch is kept until the vehicle can take it (on hardware the ground base may call
     // before the flight controller is heard): only while Idle, the latest one.
@@ -878,7 +912,8 @@ fn advance(
                         _ => HerdEstimate { position_m: p, stamp_s: cmd.stamp_s, ..HerdEstimate::default() },
                     });
                     if let Some(estimate) = sortie.estimate.as_mut() {
-                        estimate.update_camera(p, e.range_m, &sighted, cmd.stamp_s);
+                        let counted = sighted.len() + sortie.herd_memory.points().count();
+                        estimate.update_camera(p, e.range_m, counted, &sighted, cmd.stamp_s);
                     }
                 }
                 let seen_age = sortie.herd.map_or(f64::INFINITY, |e| now - e.stamp_s);
@@ -1004,6 +1039,15 @@ fn servo_height(servo: &Option<Res<ehc_pid::VisualServo>>) -> f32 {
     servo.as_ref().map_or(1.3, |s| s.config().target_height_m)
 }
 
+/// What `command` needs to write the detector's focus on the collar: the camera, the servo's
+/// target height, the writer, and the frame last focused.
+type FocusParams<'w, 's> = (
+    Option<Res<'w, CameraGeometry>>,
+    Option<Res<'w, ehc_pid::VisualServo>>,
+    MessageWriter<'w, DetectorFocus>,
+    Local<'s, Option<u64>>,
+);
+
 #[allow(clippy::too_many_arguments)]
 fn command(
     state: Res<State<MissionState>>,
@@ -1017,6 +1061,7 @@ fn command(
     mut camera_out: MessageWriter<CameraCommand>,
     mut gimbal_out: MessageWriter<GimbalCommand>,
     mut orbit_integral: Local<f32>,
+    (camera, servo_cfg, mut focus_out, mut focused_frame): FocusParams,
 ) {
     let c = &config.mission;
     let h = &c.herd;
@@ -1037,6 +1082,21 @@ fn command(
         _ => false,
     };
     camera_out.write(CameraCommand { on: camera_on });
+    // The collar's fix projected into the newest frame, for the detector's zoom; withdrawn once
+    // the collar is stale. Once per frame.
+    if let Some((frame_id, stamp_s)) = sortie.latest_frame.filter(|_| camera_on)
+        && *focused_frame != Some(frame_id)
+    {
+        *focused_frame = Some(frame_id);
+        let tag_fresh = tag_age_s(&sortie, now) <= f64::from(h.tag_stale_after_s);
+        let hint = match (&sortie.estimate, &camera, sortie.target_tag) {
+            (Some(e), Some(cam), Some(tag)) if tag_fresh => {
+                collar_focus(e, now, cam, &vs, servo_height(&servo_cfg), tag)
+            }
+            _ => None,
+        };
+        focus_out.write(DetectorFocus { frame_id, stamp_s, hints: hint.into_iter().collect() });
+    }
     if let Some(pitch_deg) = sortie.gimbal_goal_deg.or(sortie.default_pitch_deg) {
         gimbal_out.write(GimbalCommand { pitch_deg });
     }
@@ -1230,6 +1290,39 @@ mod tests {
         assert!(view(&frame(vec![track(7)]), &[(7, Vec2::new(0.5, 18.5))]));
         // Outside the middle of the frame: not in view.
         assert!(!in_clear_view(Vec2::new(0.0, 60.0), &frame(vec![]), &[], 3.0, &cam, &vs, 1.3));
+    }
+
+    #[test]
+    fn the_collar_is_projected_into_the_frame_for_the_detectors_zoom() {
+        let cam = camera(-53.0);
+        let vs = VehicleState {
+            stamp_s: 0.0,
+            position_m: Vec3::new(0.0, 0.0, 20.0),
+            velocity_m_s: Vec3::ZERO,
+            attitude: Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+            heading_rad: 0.0,
+            battery: Default::default(),
+            armed: true,
+            landed: false,
+        };
+        let noise = crate::herd_estimate::EstimateNoise::default();
+        // A collar 18 m ahead, its fixes steady there.
+        let mut e = HerdFilter::new(noise, Vec2::new(0.0, 18.0), 3.0, 0.5, 0.0);
+        for k in 1..=20 {
+            e.update_collar(Vec2::new(0.0, 18.0), 1.2, f64::from(k));
+        }
+        let hint = collar_focus(&e, 20.0, &cam, &vs, 1.3, 1).unwrap();
+        let want = cam.project(Vec3::new(0.0, 18.0, 1.3), vs.position_m, vs.attitude).unwrap();
+        assert!((hint.center_px - want).length() < 1.0, "{hint:?} vs {want}");
+        // At ~26 m slant an elephant spans ~2.9 m · f / 26 ≈ 93 px; the 1σ of the collar's point
+        // a few metres, so tens of pixels.
+        let slant = cam.centre_world(vs.position_m, vs.attitude).distance(Vec3::new(0.0, 18.0, 1.3));
+        assert!((hint.expected_size_px - cam.focal_px * 2.9 / slant).abs() < 1e-3, "{hint:?}");
+        assert!(hint.uncertainty_px > 10.0 && hint.uncertainty_px < 400.0, "{hint:?}");
+        assert_eq!(hint.source_id, 1);
+        // A collar behind the drone is not in the frame: no hint.
+        let behind = HerdFilter::new(noise, Vec2::new(0.0, -30.0), 3.0, 0.5, 20.0);
+        assert_eq!(collar_focus(&behind, 20.0, &cam, &vs, 1.3, 1), None);
     }
 
     #[test]
