@@ -1,5 +1,6 @@
-//! `ehc campaign`: the randomization, and a CI-sized campaign of the default scenario that must
-//! expel at least 95% of its intrusions within the safety bounds.
+//! `ehc campaign`: the randomization, and a CI-sized campaign of the default scenario (the
+//! detector as measured on real elephants) that must expel at least 95% of its intrusions within
+//! the safety bounds.
 use crate::common;
 
 use ehc::campaign::{CampaignOptions, randomized, run_campaign};
@@ -10,6 +11,7 @@ fn runs_are_drawn_from_the_campaign_ranges_and_repeat_for_a_seed() {
     let cfg = load_scenario(None).unwrap();
     let c = &cfg.campaign;
     let mut sizes = std::collections::BTreeSet::new();
+    let mut dead = 0;
     for i in 0..200 {
         let (run, draw) = randomized(&cfg, 7, i);
         assert_eq!(run.core.seed, 7 + i);
@@ -22,12 +24,27 @@ fn runs_are_drawn_from_the_campaign_ranges_and_repeat_for_a_seed() {
         let wind = Vec2::new(run.sim.wind.steady_m_s[0], run.sim.wind.steady_m_s[1]).length();
         assert!(wind <= c.wind_speed_m_s[1] + 1e-3);
         assert!((c.radio_base_loss[0]..=c.radio_base_loss[1]).contains(&run.sim.radio.base_loss));
+        assert_eq!(run.sim.tags.matriarch_collars_dead, draw.matriarch_collar_dead);
+        if draw.matriarch_collar_dead {
+            dead += 1;
+            assert!(h.size >= 2 && run.sim.tags.collared == ehc_sim::tag_device::Collared::All);
+        }
         assert_eq!(randomized(&cfg, 7, i).1, draw, "the same seed draws the same run");
     }
     assert_eq!(sizes.len(), 12, "every herd size 1-12 is drawn: {sizes:?}");
+    // The share of dead matriarch collars, less the lone elephants (1 in 12) that keep theirs.
+    let expected = 200.0 * c.collar_loss_share * 11.0 / 12.0;
+    assert!(
+        (f64::from(dead) - f64::from(expected)).abs() < 15.0,
+        "{dead} dead collars of 200, expected ~{expected}"
+    );
 }
 
 use bevy::math::Vec2;
+
+/// The median distance from the ideal stand-off point the CI campaign must stay within, metres
+/// (these 20 runs: 6.8 m; all 20 expelled, median 235 s).
+const STANDOFF_ERROR_BOUND_M: f32 = 8.0;
 
 #[test]
 fn a_ci_sized_campaign_expels_95_percent_safely() {
@@ -45,12 +62,12 @@ fn a_ci_sized_campaign_expels_95_percent_safely() {
     assert_eq!(s.below_reserve, 0, "battery under the reserve: {s:#?}");
     assert!(s.success_rate_95[0] <= s.success_rate && s.success_rate <= s.success_rate_95[1]);
     assert!(s.median_time_to_expel_s.unwrap() <= s.p90_time_to_expel_s.unwrap());
-    // The share of herding time within 1 m of the ideal stand-off point (issue 7's goal is 95%
-    // on 500 runs; these 20 gave 96% median, 94% before the square-root approach and the herd's
-    // acceleration lead, 79% before the herd's members out of view were remembered): a
-    // regression bound.
-    let matched = s.median_trajectory_match.unwrap();
-    assert!(matched >= 0.93, "median trajectory match {matched}: {per_run:#?}");
+    assert!(s.median_time_to_expel_s.unwrap() <= 300.0, "{s:#?}");
+    // Under the detector as measured on real elephants the camera sees little of the family and
+    // the drone herds mostly on the matriarch's collar: metres from the ideal stand-off point,
+    // not the sub-metre of a clear camera. A regression bound at what is reached.
+    let error = s.median_standoff_error_m.unwrap();
+    assert!(error <= STANDOFF_ERROR_BOUND_M, "median stand-off error {error} m: {:#?}", per_run);
     assert!(s.complete && !out.interrupted);
     for f in [
         "summary.json",

@@ -2,8 +2,10 @@
 //!
 //! ```text
 //! Idle ─dispatch→ Takeoff ─at cruise height→ Transit ─near the tag→ Acquire ─target matched→ Herd
-//!   ↑                                                   ↑   (search circle; timeout → Return) │
-//!   │                                                   └────────── target lost ─────────────┤
+//!   ↑                                                   ↑   (search circle;    or collar only │
+//!   │                                                   │    timeout with the collar silent   │
+//!   │                                                   │    → Return)                        │
+//!   │                                                   └── neither camera nor collar ────────┤
 //! Land ←─over home── Return ←──────────── expelled / low battery / geofence ─────────────────┘
 //! LinkLost: the flight controller stopped answering; its own failsafe flies (hold, land).
 //! Yielded: the flight controller left the mode the autonomy flies in (a pilot took over, or its
@@ -20,8 +22,12 @@
 //! * **Acquire** descends to the herding height at that point, facing the predicted position,
 //!   and picks the confirmed elephant track whose ground point (the box centre on the plane at
 //!   the target's height, through the camera's geometry) is nearest the prediction, within
-//!   `match_radius_m`. Nothing after `search_after_s`: it circles the prediction at the stand-off
-//!   distance, facing in. Nothing after `acquire_timeout_s`: Return.
+//!   `match_radius_m`; while the collar is fresh, the track the collar gates
+//!   ([`HerdFilter::collared_track`]) is preferred. Nothing after `search_after_s`: it circles the
+//!   prediction at the stand-off distance, facing in (at `search_altitude_m` once the collar is
+//!   silent). Nothing after `tag_only_after_s` while the collar's fix is fresh and the drone is at
+//!   the stand-off: Herd on the collar (`herd_on_tag`). Nothing after `acquire_timeout_s` with the
+//!   collar silent: Return.
 //! * **Herd**: the target and every track within `herd_radius_m` of it are the herd; the visual
 //!   servo (`ehc_pid`) keeps their centroid centred at the stand-off range; a lateral term (with
 //!   an integral for a steady cross wind) moves the drone around the herd onto the protected
@@ -38,6 +44,16 @@
 //!   `expel_margin_m` beyond the boundary and moving away (tag fix while fresh; the visual
 //!   estimate once the collar sleeps: "tag stale → stay on the visual target"), and so is the
 //!   rearmost elephant the camera sees (collars are on matriarchs; the family trails behind).
+//! * **One estimate, and modes** ([`crate::herd_estimate`], [`crate::sensing`]): from the dispatch
+//!   on, the target collar's fixes and, while herding, the camera's herd centre feed one Kalman
+//!   estimate (centre, velocity, the collar's offset from the centre, members, extent). While
+//!   herding, the mode follows what is fresh, each change a `sensing_<mode>` event with its
+//!   reason: camera and tag (the servo; the collar gates which track is the collared one), tag
+//!   only (the stand-off held from the estimate, [`hold_on_estimate`], the sound on, the nose and
+//!   camera on the herd), camera only (the servo alone), neither (hover for `neither_hold_s`, then
+//!   `target_lost` → Acquire, searching higher). With none of the family in view the collars must
+//!   be out by `expel_margin_m` plus the family's depth (`unseen_rear_allowance_m`, or the rear
+//!   the camera last saw behind the collar).
 //! * **Failsafes**: every step, in every state from the pad to the landing, the conditions
 //!   (battery and its prediction, geofence, the flight controller's link and mode, arming
 //!   refusals, the drone's GPS, the camera) go to the one policy of [`crate::failsafe_policy`],
@@ -61,8 +77,10 @@ use crate::failsafe_monitor::{FailsafeMonitor, StepContext};
 use crate::failsafe_policy::{FailsafeAction, FailsafeCause, MissionPhase};
 use crate::ground_base::{GroundBaseSystems, HerdTags};
 use crate::guidance::{Facing, fly_to};
+use crate::herd_estimate::HerdFilter;
 use crate::herd_memory::{HerdMemory, MemoryLimits, Sighting};
 use crate::herding::{is_expelled, outward, standoff_point};
+use crate::sensing::Sensing;
 use crate::waypoints::{MissionConfig, MissionSystems};
 
 /// The orbit's integral acts within this bearing error of the stand-off bearing, radians (10°).
@@ -70,6 +88,35 @@ const ORBIT_INTEGRAL_WITHIN_RAD: f32 = 0.1745;
 
 /// COCO class id of an elephant.
 const ELEPHANT_CLASS: u16 = 21;
+
+/// An adult elephant's apparent size, `√(length·height)` metres (3.2 m long, 2.6 m at the
+/// shoulder: `[sim.elephants] half_extents_m`), for the detector's zoom on the collar.
+const ELEPHANT_SIZE_M: f32 = 2.9;
+
+/// Where the detector should look closely for the collared elephant: the collar's predicted
+/// point at `now` (its centre `height` m up) projected into `camera`'s frame from the vehicle in
+/// `state`, sized by the range (`ELEPHANT_SIZE_M` at that slant) and as uncertain as the
+/// estimate's collar point. `None` when the point is not in the frame.
+pub fn collar_focus(
+    estimate: &HerdFilter,
+    now: f64,
+    camera: &CameraGeometry,
+    state: &VehicleState,
+    height: f32,
+    tag_id: u16,
+) -> Option<FocusHint> {
+    let p = estimate.collar_at(now).extend(height);
+    let px = camera.project(p, state.position_m, state.attitude)?;
+    let inside =
+        px.x >= 0.0 && px.y >= 0.0 && px.x < camera.width_px as f32 && px.y < camera.height_px as f32;
+    let slant = camera.centre_world(state.position_m, state.attitude).distance(p).max(1.0);
+    inside.then(|| FocusHint {
+        center_px: px,
+        expected_size_px: camera.focal_px * ELEPHANT_SIZE_M / slant,
+        uncertainty_px: camera.focal_px * estimate.collar_std_m() / slant,
+        source_id: u64::from(tag_id),
+    })
+}
 
 /// The gimbal pitch (degrees) that frames a herd whose boxes are `boxes`, seen by `camera` at
 /// its current pitch: the herd's vertical extent (from the topmost box's top to the bottom-most
@@ -262,6 +309,14 @@ pub struct Sortie {
     pub default_pitch_deg: Option<f32>,
     /// The herd's members out of the camera's view (while herding).
     pub herd_memory: HerdMemory,
+    /// The herd from collar and camera together (from the dispatch on).
+    pub estimate: Option<HerdFilter>,
+    /// What the mission senses of the herd while herding (`None` outside Herd).
+    pub sensing: Option<Sensing>,
+    /// When the herd was last sensed at all (camera or collar) while herding, seconds.
+    pub neither_since_s: Option<f64>,
+    /// The newest camera frame's tracks: frame id and stamp.
+    pub latest_frame: Option<(u64, f64)>,
 }
 
 impl Sortie {
@@ -340,9 +395,9 @@ impl Transitions<'_, '_> {
     }
 }
 
-fn update_tags(sortie: &mut Sortie, reports: &mut MessageReader<TagReport>, filter_s: f32) {
+fn update_tags(sortie: &mut Sortie, reports: &[TagReport], filter_s: f32) {
     // Reports without a position fix say nothing about where the tag is (as at the ground base).
-    for r in reports.read().filter(|r| r.fix.quality != FixQuality::NoFix) {
+    for r in reports.iter().filter(|r| r.fix.quality != FixQuality::NoFix) {
         let p = r.fix.enu_m;
         match sortie.tags.iter_mut().find(|t| t.tag_id == r.tag_id) {
             Some(t) => {
@@ -365,13 +420,28 @@ fn update_tags(sortie: &mut Sortie, reports: &mut MessageReader<TagReport>, filt
     }
 }
 
-/// Where the target is believed to be now: the herd as seen, else the tag predicted, else the
-/// dispatch position.
+/// Where the target is believed to be now: the herd as seen, else the fused estimate of collar
+/// and camera (predicted at most `max_prediction_s` past its latest measurement), else the tag
+/// predicted, else the dispatch position.
 fn target_ground(sortie: &Sortie, c: &MissionConfig, now: f64) -> Option<Vec2> {
     let seen = sortie.herd.filter(|h| now - h.stamp_s < f64::from(c.herd.lost_target_after_s));
     seen.map(|h| h.position_m)
+        .or_else(|| fused_centre(sortie, c, now))
         .or_else(|| sortie.target_estimate().map(|t| t.predict(now, c.herd.max_prediction_s)))
         .or_else(|| sortie.dispatch_position_m.map(|p| p.truncate()))
+}
+
+/// The fused estimate's centre at `now`, predicted at most `max_prediction_s` past its latest
+/// measurement (`None` before any).
+fn fused_centre(sortie: &Sortie, c: &MissionConfig, now: f64) -> Option<Vec2> {
+    let e = sortie.estimate.as_ref()?;
+    let last = e.last_collar_s.into_iter().chain(e.last_camera_s).reduce(f64::max)?;
+    Some(e.centre_at(now.min(last + f64::from(c.herd.max_prediction_s))))
+}
+
+/// Seconds since the target tag's latest fix (infinite: none).
+fn tag_age_s(sortie: &Sortie, now: f64) -> f64 {
+    sortie.target_estimate().map_or(f64::INFINITY, |e| now - e.stamp_s)
 }
 
 /// Ground points of the confirmed elephant tracks in `tracks` that are current (see
@@ -457,12 +527,21 @@ fn advance(
         let a = since / (2.0 + since);
         sortie.current_a += (v.battery.current_a - sortie.current_a) * a;
     }
-    update_tags(sortie, &mut reports, h.velocity_filter_s);
+    let reports: Vec<TagReport> = reports.read().cloned().collect();
+    update_tags(sortie, &reports, h.velocity_filter_s);
+    if let (Some(tag), Some(estimate)) = (sortie.target_tag, sortie.estimate.as_mut()) {
+        for r in reports.iter().filter(|r| r.tag_id == tag && r.fix.quality != FixQuality::NoFix) {
+            estimate.update_collar(r.fix.enu_m.truncate(), r.fix.hdop, r.stamp_s);
+        }
+    }
     let latest_tracks = tracks.read().last().cloned();
     if latest_tracks.is_some() {
         sortie.failsafe.observe_frame(now);
     }
     sortie.failsafe.observe_gps(gps.read());
+    if let Some(frame) = &latest_tracks {
+        sortie.latest_frame = Some((frame.frame_id, frame.stamp_s));
+    }
     let latest_servo = servo.read().last().cloned();
     // A dispatch is kept until the vehicle can take it (on hardware the ground base may call
     // before the flight controller is heard): only while Idle, the latest one.
@@ -488,6 +567,8 @@ fn advance(
     if s != MissionState::Herd {
         sortie.gimbal_goal_deg = None;
         sortie.herd_memory.clear();
+        sortie.sensing = None;
+        sortie.neither_since_s = None;
     }
     let mut t = Transitions { next: &mut next, events: &mut events, now, from: s, done: false };
     let home = Vec2::from_array(world.home_m);
@@ -583,6 +664,9 @@ fn advance(
                     sortie.expelled_at_s = None;
                     sortie.arming_failures.clear();
                     sortie.takeoff_failed = None;
+                    // The herd is where the dispatch says its collar is, its offset unknown.
+                    sortie.estimate =
+                        Some(HerdFilter::new(h.estimate, r.position_m.truncate(), 10.0, 2.0, now));
                     t.go(
                         sortie,
                         MissionState::Takeoff,
@@ -617,16 +701,34 @@ fn advance(
             MissionState::Acquire => {
                 let elapsed = (now - sortie.since_s) as f32;
                 let target = target_ground(sortie, c, now);
+                let tag_age = tag_age_s(sortie, now);
+                let tag_fresh = tag_age <= f64::from(h.tag_stale_after_s);
                 let matched = match (&latest_tracks, &camera, target) {
                     (Some(frame), Some(cam), Some(target)) => {
-                        track_points(frame, cam, &vs, servo_height(&servo_cfg))
-                            .into_iter()
-                            .map(|(id, p)| (id, p, p.distance(target)))
-                            .filter(|(_, _, d)| *d < h.match_radius_m)
-                            .min_by(|a, b| a.2.total_cmp(&b.2))
+                        let points = track_points(frame, cam, &vs, servo_height(&servo_cfg));
+                        // The collar gates which track is the collared elephant; without a
+                        // fresh fix, the nearest to the prediction within the match radius.
+                        let range = vs.position_m.truncate().distance(target);
+                        let collared = sortie
+                            .estimate
+                            .as_ref()
+                            .filter(|_| tag_fresh)
+                            .and_then(|e| e.collared_track(&points, now, range, h.collar_gate_sigmas))
+                            .and_then(|id| points.iter().find(|p| p.0 == id).copied());
+                        collared.map(|(id, p)| (id, p, p.distance(target))).or_else(|| {
+                            points
+                                .into_iter()
+                                .map(|(id, p)| (id, p, p.distance(target)))
+                                .filter(|(_, _, d)| *d < h.match_radius_m)
+                                .min_by(|a, b| a.2.total_cmp(&b.2))
+                        })
                     }
                     _ => None,
                 };
+                let at_standoff = target.is_some_and(|p| {
+                    standoff_point(area, p, h.standoff_m).distance(vs.position_m.truncate())
+                        < h.acquire_within_m
+                });
                 if let Some((id, p, d)) = matched {
                     sortie.target_track = Some(id);
                     sortie.herd_tracks = vec![id];
@@ -644,23 +746,62 @@ fn advance(
                         "target_acquired",
                         format!("track {id}, {d:.1} m from the tag's predicted position"),
                     );
-                } else if elapsed > h.acquire_timeout_s {
+                } else if tag_fresh && at_standoff && elapsed > h.tag_only_after_s {
+                    // The camera finds nothing the collar vouches for: herd on the collar while
+                    // the camera keeps looking.
+                    sortie.target_track = None;
+                    sortie.herd_tracks.clear();
+                    sortie.herd = None;
+                    sortie.tag_stale_reported = false;
+                    goal = Some(ServoGoal {
+                        track_ids: Vec::new(),
+                        standoff_m: h.standoff_m,
+                        unseen_members_m: Vec::new(),
+                    });
+                    t.go(
+                        sortie,
+                        MissionState::Herd,
+                        "herd_on_tag",
+                        format!("no track matched in {elapsed:.0} s; the collar's fix is {tag_age:.1} s old: herding on the tag"),
+                    );
+                } else if elapsed > h.acquire_timeout_s && !tag_fresh {
                     t.go(
                         sortie,
                         MissionState::Return,
                         "target_not_found",
-                        format!("nothing matched the tag in {elapsed:.0} s"),
+                        format!("nothing matched the tag in {elapsed:.0} s and the collar is silent ({tag_age:.0} s)"),
                     );
                 }
             }
             MissionState::Herd => {
-                // The herd's tracks, around the target (or its nearest successor).
+                let tag_age = tag_age_s(sortie, now);
+                let tag_fresh = tag_age <= f64::from(h.tag_stale_after_s);
+                let mut sighted: Vec<(u64, Vec2)> = Vec::new();
+                // The herd's tracks, around the target (or its nearest successor, or the track the
+                // collar vouches for).
                 if let (Some(frame), Some(cam)) = (&latest_tracks, &camera) {
                     let points = track_points(frame, cam, &vs, servo_height(&servo_cfg));
-                    let anchor = sortie.herd.map(|e| e.position_m);
+                    let seen_lately =
+                        sortie.herd.filter(|e| now - e.stamp_s < f64::from(h.lost_target_after_s));
+                    let collar_point =
+                        sortie.estimate.as_ref().filter(|_| tag_fresh).map(|e| e.collar_at(now));
+                    let anchor = seen_lately.map(|e| e.position_m).or(collar_point);
                     let target_point =
                         points.iter().find(|(id, _)| Some(*id) == sortie.target_track).map(|p| p.1);
+                    let collared = || {
+                        let e = sortie.estimate.as_ref().filter(|_| tag_fresh)?;
+                        let range =
+                            collar_point.map_or(h.standoff_m, |c| c.distance(vs.position_m.truncate()));
+                        let id = e.collared_track(&points, now, range, h.collar_gate_sigmas)?;
+                        points.iter().find(|p| p.0 == id).copied()
+                    };
                     let centre = target_point.or_else(|| {
+                        collared().map(|(id, p)| {
+                            sortie.target_track = Some(id);
+                            p
+                        })
+                    });
+                    let centre = centre.or_else(|| {
                         anchor.and_then(|a| {
                             points
                                 .iter()
@@ -676,6 +817,7 @@ fn advance(
                         let herd: Vec<&(u64, Vec2)> =
                             points.iter().filter(|(_, p)| p.distance(centre) < h.herd_radius_m).collect();
                         sortie.herd_tracks = herd.iter().map(|x| x.0).collect();
+                        sighted = herd.iter().map(|x| **x).collect();
                         if h.framing {
                             let boxes: Vec<PixelBox> = frame
                                 .tracks
@@ -742,8 +884,41 @@ fn advance(
                         }
                         _ => HerdEstimate { position_m: p, stamp_s: cmd.stamp_s, ..HerdEstimate::default() },
                     });
+                    if let Some(estimate) = sortie.estimate.as_mut() {
+                        let counted = sighted.len() + sortie.herd_memory.points().count();
+                        estimate.update_camera(p, e.range_m, counted, &sighted, cmd.stamp_s);
+                    }
                 }
                 let seen_age = sortie.herd.map_or(f64::INFINITY, |e| now - e.stamp_s);
+                // What is sensed of the herd, and each change of it, with its reason.
+                let sensing =
+                    Sensing::from_ages(seen_age, tag_age, h.lost_target_after_s, h.tag_stale_after_s);
+                let from = sortie.sensing.unwrap_or(if seen_age.is_finite() {
+                    Sensing::CameraAndTag
+                } else {
+                    Sensing::TagOnly
+                });
+                if sortie.sensing != Some(sensing) {
+                    if !sensing.camera() {
+                        // The formation the members out of view were remembered by is no longer
+                        // seen: their predictions would go stale where they were lost.
+                        sortie.herd_memory.clear();
+                    }
+                    if sortie.sensing.is_some() || sensing != from {
+                        t.events.write(MissionEvent {
+                            stamp_s: now,
+                            kind: format!("sensing_{}", sensing.name()),
+                            reason: sensing.reason(from, seen_age, tag_age),
+                        });
+                    }
+                    sortie.sensing = Some(sensing);
+                }
+                if sensing != Sensing::Neither {
+                    sortie.neither_since_s = None;
+                } else if sortie.neither_since_s.is_none() {
+                    sortie.neither_since_s = Some(now);
+                }
+                let neither_for = sortie.neither_since_s.map_or(0.0, |t0| now - t0);
                 // Tags: fresh fixes, or the visual estimate once they are stale.
                 let stale = |tag: &u16| {
                     sortie
@@ -760,9 +935,16 @@ fn advance(
                         reason: "tag reports are stale: herding on the visual target".into(),
                     });
                 }
-                // The herd's stragglers as seen must be out too, not only its collars.
-                let rear_out =
-                    sortie.herd_rear.is_none_or(|(rear, at)| now - at > 1.0 || rear >= h.expel_margin_m);
+                // The herd's stragglers as seen must be out too, not only its collars; with none
+                // of them in view, the collars must be out by the family's depth as well.
+                let rear_seen = sortie.herd_rear.filter(|(_, at)| now - *at <= 1.0);
+                let rear_out = rear_seen.is_none_or(|(rear, _)| rear >= h.expel_margin_m);
+                let collar_margin = if rear_seen.is_some() {
+                    h.expel_margin_m
+                } else {
+                    let behind = sortie.estimate.as_ref().and_then(|e| e.rear_behind_collar_m).unwrap_or(0.0);
+                    h.expel_margin_m + h.unseen_rear_allowance_m.max(behind)
+                };
                 let expelled = rear_out
                     && sortie.herd_tags.iter().all(|tag| {
                         let fresh = sortie
@@ -777,20 +959,23 @@ fn advance(
                             }
                         };
                         estimate.is_some_and(|(p, v)| {
-                            is_expelled(area, p, v, h.expel_margin_m, h.expel_outward_speed_m_s)
+                            let margin = if fresh.is_some() { collar_margin } else { h.expel_margin_m };
+                            is_expelled(area, p, v, margin, h.expel_outward_speed_m_s)
                         })
                     });
                 if expelled {
                     sortie.expelled_at_s = Some(now);
-                    t.go(sortie, MissionState::Return, "expelled", format!("every tagged elephant of the herd is {:.0} m beyond the boundary and moving away", h.expel_margin_m));
-                } else if seen_age > f64::from(h.lost_target_after_s) {
+                    t.go(sortie, MissionState::Return, "expelled", format!("every tagged elephant of the herd is {collar_margin:.0} m beyond the boundary and moving away"));
+                } else if neither_for > f64::from(h.neither_hold_s) {
                     sortie.target_track = None;
                     sortie.herd_tracks.clear();
                     t.go(
                         sortie,
                         MissionState::Acquire,
                         "target_lost",
-                        format!("target unseen for {seen_age:.1} s: re-acquire from GPS"),
+                        format!(
+                            "target unseen for {seen_age:.1} s and the collar silent for {tag_age:.1} s: climb to search from the last estimate"
+                        ),
                     );
                 } else {
                     goal = Some(ServoGoal {
@@ -887,6 +1072,15 @@ fn servo_height(servo: &Option<Res<ehc_pid::VisualServo>>) -> f32 {
     servo.as_ref().map_or(1.3, |s| s.config().target_height_m)
 }
 
+/// What `command` needs to write the detector's focus on the collar: the camera, the servo's
+/// target height, the writer, and the frame last focused.
+type FocusParams<'w, 's> = (
+    Option<Res<'w, CameraGeometry>>,
+    Option<Res<'w, ehc_pid::VisualServo>>,
+    MessageWriter<'w, DetectorFocus>,
+    Local<'s, Option<u64>>,
+);
+
 #[allow(clippy::too_many_arguments)]
 fn command(
     state: Res<State<MissionState>>,
@@ -900,6 +1094,7 @@ fn command(
     mut camera_out: MessageWriter<CameraCommand>,
     mut gimbal_out: MessageWriter<GimbalCommand>,
     mut orbit_integral: Local<f32>,
+    (camera, servo_cfg, mut focus_out, mut focused_frame): FocusParams,
 ) {
     let c = &config.mission;
     let h = &c.herd;
@@ -920,6 +1115,21 @@ fn command(
         _ => false,
     };
     camera_out.write(CameraCommand { on: camera_on });
+    // The collar's fix projected into the newest frame, for the detector's zoom; withdrawn once
+    // the collar is stale. Once per frame.
+    if let Some((frame_id, stamp_s)) = sortie.latest_frame.filter(|_| camera_on)
+        && *focused_frame != Some(frame_id)
+    {
+        *focused_frame = Some(frame_id);
+        let tag_fresh = tag_age_s(&sortie, now) <= f64::from(h.tag_stale_after_s);
+        let hint = match (&sortie.estimate, &camera, sortie.target_tag) {
+            (Some(e), Some(cam), Some(tag)) if tag_fresh => {
+                collar_focus(e, now, cam, &vs, servo_height(&servo_cfg), tag)
+            }
+            _ => None,
+        };
+        focus_out.write(DetectorFocus { frame_id, stamp_s, hints: hint.into_iter().collect() });
+    }
     if let Some(pitch_deg) = sortie.gimbal_goal_deg.or(sortie.default_pitch_deg) {
         gimbal_out.write(GimbalCommand { pitch_deg });
     }
@@ -953,10 +1163,14 @@ fn command(
                 } else {
                     standoff_point(area, p, h.standoff_m)
                 };
-                fly_to(c, &vs, point.extend(h.herd_altitude_m), false, Facing::Toward(p))
+                // Without the collar the search climbs for a wider view.
+                let tag_fresh = tag_age_s(&sortie, now) <= f64::from(h.tag_stale_after_s);
+                let height = if tag_fresh { h.herd_altitude_m } else { h.search_altitude_m };
+                fly_to(c, &vs, point.extend(height), false, Facing::Toward(p))
             }
             None => VelocityCommand::HOLD,
         },
+        MissionState::Herd if sortie.sensing == Some(Sensing::Neither) => VelocityCommand::HOLD,
         MissionState::Herd => {
             let dt = step.dt_s as f32;
             herd_command(c, &sortie, &vs, area, servo.as_ref(), target, (&mut *orbit_integral, dt))
@@ -996,13 +1210,16 @@ fn herd_command(
     let Some(centre) = target else { return VelocityCommand::HOLD };
     let point = standoff_point(area, centre, h.standoff_m);
     let fresh = servo.filter(|s| s.errors.is_some() && s.seen_age_s < f64::from(h.lost_target_after_s));
-    let Some(servo) = fresh else {
-        return fly_to(c, vs, point.extend(h.herd_altitude_m), false, Facing::Toward(centre));
-    };
     let heading = vs.heading_rad;
     let drone = vs.position_m.truncate();
     let radial = (drone - centre).normalize_or(-outward(area, centre));
     let phi = bearing_error(area, centre, drone);
+    let Some(servo) = fresh else {
+        return match sortie.estimate.as_ref() {
+            Some(e) => hold_on_estimate(c, vs, area, centre, e.velocity_m_s()),
+            None => fly_to(c, vs, point.extend(h.herd_altitude_m), false, Facing::Toward(centre)),
+        };
+    };
     // The integral only once the drone is nearly round (the orbit of an arrival behind the
     // herd must not wind it up): it takes up a steady wind's share of the tangential error.
     let arc_m = phi * h.standoff_m;
@@ -1025,6 +1242,35 @@ fn herd_command(
         up_m_s: up,
         yaw_rate_rad_s: servo.yaw_rate_rad_s,
     }
+}
+
+/// The stand-off held on the fused estimate when the camera does not see the herd: the range
+/// held at `estimate_gain · (d − R)` along the herd→drone line, the move around the herd onto the
+/// stand-off bearing as in [`herd_command`] (so the drone never cuts across the herd), the herd's
+/// estimated velocity fed forward, the nose toward the herd so the camera keeps looking.
+fn hold_on_estimate(
+    c: &MissionConfig,
+    vs: &VehicleState,
+    area: &ehc_core::world::ProtectedArea,
+    centre: Vec2,
+    herd_velocity_m_s: Vec2,
+) -> VelocityCommand {
+    let h = &c.herd;
+    let drone = vs.position_m.truncate();
+    let radial = (drone - centre).normalize_or(-outward(area, centre));
+    let range = drone.distance(centre);
+    let phi = bearing_error(area, centre, drone);
+    let radial_speed = h.estimate_gain * (h.standoff_m - range);
+    let tangential = h.orbit_gain * phi * h.standoff_m;
+    let correction =
+        (radial * radial_speed + radial.perp() * tangential).clamp_length_max(c.cruise_speed_m_s);
+    let velocity = herd_velocity_m_s * h.feed_forward + correction;
+    let (forward, right) = to_body(velocity, vs.heading_rad);
+    let up = (c.altitude_gain * (h.herd_altitude_m - vs.position_m.z))
+        .clamp(-c.vertical_speed_m_s, c.vertical_speed_m_s);
+    let wanted = crate::guidance::compass_of(centre - drone);
+    let yaw_rate = c.heading_gain * crate::guidance::wrap(wanted - vs.heading_rad);
+    VelocityCommand { forward_m_s: forward, right_m_s: right, up_m_s: up, yaw_rate_rad_s: yaw_rate }
 }
 
 #[cfg(test)]
@@ -1077,6 +1323,39 @@ mod tests {
         assert!(view(&frame(vec![track(7)]), &[(7, Vec2::new(0.5, 18.5))]));
         // Outside the middle of the frame: not in view.
         assert!(!in_clear_view(Vec2::new(0.0, 60.0), &frame(vec![]), &[], 3.0, &cam, &vs, 1.3));
+    }
+
+    #[test]
+    fn the_collar_is_projected_into_the_frame_for_the_detectors_zoom() {
+        let cam = camera(-53.0);
+        let vs = VehicleState {
+            stamp_s: 0.0,
+            position_m: Vec3::new(0.0, 0.0, 20.0),
+            velocity_m_s: Vec3::ZERO,
+            attitude: Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+            heading_rad: 0.0,
+            battery: Default::default(),
+            armed: true,
+            landed: false,
+        };
+        let noise = crate::herd_estimate::EstimateNoise::default();
+        // A collar 18 m ahead, its fixes steady there.
+        let mut e = HerdFilter::new(noise, Vec2::new(0.0, 18.0), 3.0, 0.5, 0.0);
+        for k in 1..=20 {
+            e.update_collar(Vec2::new(0.0, 18.0), 1.2, f64::from(k));
+        }
+        let hint = collar_focus(&e, 20.0, &cam, &vs, 1.3, 1).unwrap();
+        let want = cam.project(Vec3::new(0.0, 18.0, 1.3), vs.position_m, vs.attitude).unwrap();
+        assert!((hint.center_px - want).length() < 1.0, "{hint:?} vs {want}");
+        // At ~26 m slant an elephant spans ~2.9 m · f / 26 ≈ 93 px; the 1σ of the collar's point
+        // a few metres, so tens of pixels.
+        let slant = cam.centre_world(vs.position_m, vs.attitude).distance(Vec3::new(0.0, 18.0, 1.3));
+        assert!((hint.expected_size_px - cam.focal_px * 2.9 / slant).abs() < 1e-3, "{hint:?}");
+        assert!(hint.uncertainty_px > 10.0 && hint.uncertainty_px < 400.0, "{hint:?}");
+        assert_eq!(hint.source_id, 1);
+        // A collar behind the drone is not in the frame: no hint.
+        let behind = HerdFilter::new(noise, Vec2::new(0.0, -30.0), 3.0, 0.5, 20.0);
+        assert_eq!(collar_focus(&behind, 20.0, &cam, &vs, 1.3, 1), None);
     }
 
     #[test]

@@ -5,8 +5,9 @@
 //! * the **herding mission** ([`herd_mission`]): the paper's state machine as Bevy `States`
 //!   (Idle → Takeoff → Transit → Acquire → Herd → Return → Land, plus LinkLost), dispatched by
 //!   the ground base, herding with the visual servo of `ehc_pid` on the geometry of [`herding`]
-//!   and the memory of members out of view of [`herd_memory`], guarded by the failsafes of
-//!   [`failsafe`] (battery reserve, geofence, link loss);
+//!   and the memory of members out of view of [`herd_memory`], on one estimate of the herd from
+//!   collar and camera ([`herd_estimate`]) and in the mode of what it senses ([`sensing`]),
+//!   guarded by the failsafes of [`failsafe`] (battery reserve, geofence, link loss);
 //! * a **scripted waypoint mission** ([`waypoints`], `mode = "waypoints"`) for patrols and tests.
 //!
 //! Both fly under one **failsafe policy** ([`failsafe_policy`]): a pure function from the
@@ -33,7 +34,7 @@
 //!
 //! # Configuration
 //! `[mission]` ([`MissionConfig`]): `mode`, guidance (cruise speed, gains), `[mission.herd]`
-//! ([`HerdConfig`]), `[mission.failsafe]` ([`FailsafeConfig`]), `[[mission.waypoints]]`;
+//! ([`HerdConfig`], with `[mission.herd.estimate]`), `[mission.failsafe]` ([`FailsafeConfig`]), `[[mission.waypoints]]`;
 //! `[ground_base]` ([`GroundBaseConfig`]): geofence margins, herds.
 //!
 //! # Example
@@ -56,9 +57,11 @@ pub mod failsafe_waypoints;
 pub mod ground_base;
 pub mod guidance;
 pub mod herd_config;
+pub mod herd_estimate;
 pub mod herd_memory;
 pub mod herd_mission;
 pub mod herding;
+pub mod sensing;
 pub mod waypoints;
 
 pub use ground_base::{GroundBase, GroundBaseConfig, GroundBasePlugin, GroundBaseSystems};
