@@ -121,7 +121,10 @@ fn a_lost_camera_leaves_the_drone_herding_on_the_collar() {
 #[test]
 fn stale_tags_leave_the_drone_on_the_visual_target() {
     // The collars' radio fails once the family is found: the drone herds on what it sees.
-    let cfg = default_with("radio-lost", &format!("{CLEAR_CAMERA}[[sim.faults]]\nkind = \"collar_radio\"\nstart_s = 135.0\n"));
+    let cfg = default_with(
+        "radio-lost",
+        &format!("{CLEAR_CAMERA}[[sim.faults]]\nkind = \"collar_radio\"\nstart_s = 135.0\n"),
+    );
     let r = run(&cfg);
     assert_safe(&r);
     let stale = position_of_event(&r, "tag_stale");
