@@ -39,6 +39,7 @@ impl Simulation {
     pub fn from_app(mut app: App, config: &EhcConfig) -> Self {
         // The first update only starts the clock and runs Startup: no fixed step yet.
         app.update();
+        drop_empty_schedules(&mut app);
         Self { app, config: config.clone(), started: Instant::now() }
     }
 
@@ -142,6 +143,20 @@ impl Simulation {
             intrusions,
             mission_events: recorder.events.clone(),
         }
+    }
+}
+
+/// Remove the schedules that have no systems (Startup's once they have run, and the frame
+/// schedules a headless run leaves empty), so that a step does not move each of them out of
+/// `Schedules` and back to run nothing: the main loop skips a label it does not find. A system
+/// added to such a schedule later makes it anew (with the default executor and no set
+/// configuration), and it runs from then on.
+fn drop_empty_schedules(app: &mut App) {
+    let mut schedules = app.world_mut().resource_mut::<Schedules>();
+    let empty: Vec<_> =
+        schedules.iter().filter(|(_, s)| s.systems_len() == 0).map(|(_, s)| s.label()).collect();
+    for label in empty {
+        schedules.remove(label);
     }
 }
 
