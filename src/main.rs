@@ -833,9 +833,11 @@ fn print_tag_budget(tags: &ehc_sim::tag_device::TagsConfig) {
 fn bench_sim(cfg: &ehc::config::EhcConfig, duration: Option<f64>, repeat: u32) -> Result<()> {
     let options = RunOptions { out_dir: None, duration_s: duration, ..RunOptions::default() };
     let mut factors = Vec::new();
+    let mut cpu_factors = Vec::new();
     for i in 0..repeat.max(1) {
         let output = run_scenario(cfg, &options).context("benchmark run")?;
         let r = output.report;
+        let steps = r.steps.max(1) as f64;
         println!(
             "run {}: {} steps, {:.0} s simulated in {:.3} s wall: {:.0}x real time, {:.2} us/step",
             i + 1,
@@ -843,15 +845,28 @@ fn bench_sim(cfg: &ehc::config::EhcConfig, duration: Option<f64>, repeat: u32) -
             r.sim_seconds,
             r.wall_seconds,
             r.real_time_factor,
-            r.wall_seconds * 1e6 / r.steps.max(1) as f64
+            r.wall_seconds * 1e6 / steps
         );
+        // The thread's CPU time: what the run cost, whatever else the machine was doing.
+        if let Some(cpu) = output.cpu_seconds.filter(|c| *c > 0.0) {
+            println!(
+                "       thread CPU {:.3} s: {:.0}x real time, {:.0} steps/s, {:.2} us/step",
+                cpu,
+                r.sim_seconds / cpu,
+                steps / cpu,
+                cpu * 1e6 / steps
+            );
+            cpu_factors.push(r.sim_seconds / cpu);
+        }
         factors.push(r.real_time_factor);
     }
     factors.sort_by(f64::total_cmp);
+    cpu_factors.sort_by(f64::total_cmp);
     println!(
-        "scenario {}: median real-time factor {:.0}x (camera: {})",
+        "scenario {}: median real-time factor {:.0}x wall{} (camera: {})",
         cfg.scenario.name,
         factors[factors.len() / 2],
+        cpu_factors.get(cpu_factors.len() / 2).map_or(String::new(), |f| format!(", {f:.0}x thread CPU")),
         match (cfg.sim.camera.enabled, cfg.sim.camera.output) {
             (false, _) => "off",
             (true, ehc_sim::camera::CameraOutput::Truth) => "truth only, no pixels",

@@ -25,6 +25,7 @@ pub struct Simulation {
     pub app: App,
     config: EhcConfig,
     started: Instant,
+    started_cpu_ns: Option<u64>,
 }
 
 impl Simulation {
@@ -40,7 +41,16 @@ impl Simulation {
         // The first update only starts the clock and runs Startup: no fixed step yet.
         app.update();
         drop_empty_schedules(&mut app);
-        Self { app, config: config.clone(), started: Instant::now() }
+        let started_cpu_ns = ehc_core::time::thread_cpu_ns();
+        Self { app, config: config.clone(), started: Instant::now(), started_cpu_ns }
+    }
+
+    /// CPU time the calling thread has spent since the first step began, seconds (`None` where
+    /// the thread's clock cannot be read). A run steps on the calling thread alone, so on a busy
+    /// machine this is its cost, where wall time also counts the other programs' turns.
+    pub fn cpu_seconds(&self) -> Option<f64> {
+        let now = ehc_core::time::thread_cpu_ns()?;
+        Some(now.saturating_sub(self.started_cpu_ns?) as f64 * 1e-9)
     }
 
     /// Advance one control step.
@@ -184,6 +194,10 @@ pub struct RunOutput {
     pub history: crate::record::MapHistory,
     /// Files written.
     pub files: Vec<PathBuf>,
+    /// CPU time of the simulation's steps on the calling thread, seconds (see
+    /// [`Simulation::cpu_seconds`]; not in the report, which is the same for a seed on any machine
+    /// but for its wall-clock fields).
+    pub cpu_seconds: Option<f64>,
 }
 
 /// Every file a run writes into its folder, the report last (a report names a finished run).
@@ -267,6 +281,7 @@ pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutpu
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
+    let cpu_seconds = sim.cpu_seconds();
     let report = sim.report(ended_because);
     let mut files = Vec::new();
     if let Some(dir) = &options.out_dir {
@@ -314,7 +329,7 @@ pub fn run_scenario(config: &EhcConfig, options: &RunOptions) -> Result<RunOutpu
         files.push(report_path);
     }
     let history = sim.app.world().resource::<RunRecorder>().history.clone();
-    Ok(RunOutput { report, history, files })
+    Ok(RunOutput { report, history, files, cpu_seconds })
 }
 
 /// Peak resident memory of this process, bytes (Linux `VmHWM`), if known.
