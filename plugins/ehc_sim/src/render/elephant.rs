@@ -71,7 +71,9 @@ pub fn body_parts(half_extents_m: Vec3, phase_rad: f32, swing_rad: f32) -> Vec<E
         part,
     };
     let tilt = |pitch: f32| Mat3::from_rotation_y(pitch);
-    let mut parts = vec![
+    // Seven parts of the body and head, then the legs: one allocation per call.
+    let mut parts = Vec::with_capacity(7 + JOINTS.len());
+    parts.extend([
         part(Vec3::new(-0.15, 0.0, 0.35), Vec3::new(1.15, 0.62, 0.72), Mat3::IDENTITY, BodyPart::Body),
         part(Vec3::new(1.02, 0.0, 0.72), Vec3::new(0.46, 0.42, 0.52), tilt(0.2), BodyPart::Body),
         // Ears: flat discs beside the head, swept back a little.
@@ -96,7 +98,7 @@ pub fn body_parts(half_extents_m: Vec3, phase_rad: f32, swing_rad: f32) -> Vec<E
             BodyPart::Trunk,
         ),
         part(Vec3::new(-1.34, 0.0, 0.05), Vec3::new(0.05, 0.05, 0.38), tilt(0.25), BodyPart::Trunk),
-    ];
+    ]);
     for (joint, leg_phase) in JOINTS.iter().zip(LEG_PHASE) {
         let joint = Vec3::from_array(*joint);
         let length = joint.z + DRAWN_FOR.z; // joint to the ground
