@@ -33,7 +33,7 @@ enum Command {
         #[arg(long, value_name = "DIR", default_value = "out")]
         out: PathBuf,
         /// Simulated duration limit in seconds (overrides the scenario's `scenario.duration_s`)
-        #[arg(long, value_name = "S", value_parser = sim_seconds)]
+        #[arg(long, value_name = "S", value_parser = sim_seconds, allow_negative_numbers = true)]
         duration: Option<f64>,
         /// Benchmark: run without writing files, print the real-time factor and peak memory
         #[arg(long)]
@@ -60,7 +60,7 @@ enum Command {
         #[arg(long, value_name = "DIR", default_value = "out/run")]
         out: PathBuf,
         /// Stop after this many seconds
-        #[arg(long, value_name = "S", value_parser = run_seconds)]
+        #[arg(long, value_name = "S", value_parser = run_seconds, allow_negative_numbers = true)]
         duration: Option<f64>,
         /// Stop when the mission is over (a sortie flown, aborted, or handed to the autopilot)
         /// and the vehicle is on the ground, disarmed; otherwise wait for the next dispatch
@@ -234,7 +234,7 @@ enum Command {
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
         frames: u32,
         /// Simulated seconds to fly before the first frame
-        #[arg(long, value_name = "S", default_value_t = 0.0, value_parser = skip_seconds)]
+        #[arg(long, value_name = "S", default_value_t = 0.0, value_parser = skip_seconds, allow_negative_numbers = true)]
         skip: f64,
         /// Output directory (created if missing); not needed with --bench
         #[arg(long, value_name = "DIR", required_unless_present = "bench")]

@@ -96,7 +96,7 @@ fn render_rejects_bad_arguments_clearly() {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(o.status.code(), Some(2), "a usage error: {err}");
     assert!(err.contains("--frames") && !err.contains("panicked"), "{err}");
 }
 

@@ -11,7 +11,8 @@ fn stderr(o: &Output) -> String {
 
 fn assert_clean_failure(o: &Output, must_mention: &[&str]) {
     let err = stderr(o);
-    assert_eq!(o.status.code(), Some(1), "exit code; stderr: {err}");
+    // 1: the input was refused; 2: a command-line usage error (clap's convention).
+    assert!(matches!(o.status.code(), Some(1) | Some(2)), "exit code {:?}; stderr: {err}", o.status.code());
     assert!(!err.contains("panicked"), "panic: {err}");
     assert!(err.starts_with("error: "), "{err}");
     for m in must_mention {

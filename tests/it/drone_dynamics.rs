@@ -166,6 +166,11 @@ duration_s = 2000.0
 [mission]
 mode = 'waypoints'
 cruise_speed_m_s = 5.0
+# The pack's physics is the subject: the geofence and the battery failsafes stand aside.
+[mission.failsafe]
+max_distance_from_home_m = 5000.0
+battery_reserve = 0.01
+battery_critical = 0.0
 [[mission.waypoints]]
 position_m = [0.0, 0.0, 30.0]
 [[mission.waypoints]]
