@@ -84,7 +84,7 @@ fn mutate(rng: &mut ChaCha8Rng, text: &str) -> String {
             _ => {
                 // A number scaled.
                 if let Some((key, v)) = lines[i].split_once('=')
-                    && let Ok(x) = v.trim().split_whitespace().next().unwrap_or("").parse::<f64>()
+                    && let Ok(x) = v.split_whitespace().next().unwrap_or("").parse::<f64>()
                 {
                     lines[i] = format!("{key}= {:?}", x * [1e6, -1.0, 1e-6, 0.0][rng.random_range(0..4)]);
                 }
