@@ -45,7 +45,8 @@ const PHASES: [(&str, &str, f64); 6] = [
     ("pad", "", 0.0),
     ("takeoff", "dispatch", 1.0),
     ("transit", "transit", 5.0),
-    ("herding", "target_acquired", 15.0),
+    // Herding starts on a camera match, or on the collar when the camera has matched nothing.
+    ("herding", "target_acquired|herd_on_tag", 15.0),
     ("return", "expelled", 3.0),
     ("landing", "land", 1.0),
 ];
@@ -74,7 +75,7 @@ fn run(cfg: &EhcConfig) -> Outcome {
 fn event_time(r: &RunReport, kind: &str) -> f64 {
     r.mission_events
         .iter()
-        .find(|e| e.kind == kind)
+        .find(|e| kind.split('|').any(|k| e.kind == k))
         .unwrap_or_else(|| panic!("nominal run: no {kind} in {:?}", r.mission_events))
         .time_s
 }

@@ -201,6 +201,11 @@ cruise_altitude_m = 10.0
 herd_altitude_m = 8.0
 search_after_s = 3.0
 acquire_timeout_s = 6.0
+# The video has no elephants and the fake collar reports every second: the sortie is to end in
+# Acquire, so the drone must not herd on the collar (`tag_only_after_s`), and the collar counts
+# as stale between its reports (a fresh collar keeps Acquire from giving up).
+tag_only_after_s = 3600.0
+tag_stale_after_s = 0.5
 
 [mission.failsafe]
 min_altitude_m = 5.0
