@@ -348,8 +348,8 @@ impl<I: TileInference> FrameDetector<I> {
     }
 
     /// One detection run on `frame`: in tiled mode the scheduler picks the tile(s) from the
-    /// `tracked` boxes' attention; in full-frame mode the whole frame is one tile. No zoom tiles
-    /// (the boxes carry no confirmation): see [`Self::detect_focused`].
+    /// `tracked` boxes' attention; in full-frame mode the whole frame is one tile. Search tiles
+    /// only (the tools' and replays' pass): see [`Self::detect_focused`] for zoom tiles.
     pub fn detect<'b>(
         &mut self,
         frame: &FrameInput<'_>,
@@ -360,7 +360,7 @@ impl<I: TileInference> FrameDetector<I> {
             .enumerate()
             .map(|(i, b)| TrackedBox { id: i as u64, bbox: *b, confirmed: false })
             .collect();
-        self.detect_focused(frame, &tracked, None)
+        self.run_scheduled(frame, &tracked, None, false)
     }
 
     /// One detection run on `frame` with zoom tiles ([`crate::zoom`]) on the confirmed `tracked`
@@ -372,13 +372,24 @@ impl<I: TileInference> FrameDetector<I> {
         tracked: &[TrackedBox],
         focus: Option<&DetectorFocus>,
     ) -> Result<DetectionRun, DetectorError> {
+        self.run_scheduled(frame, tracked, focus, true)
+    }
+
+    fn run_scheduled(
+        &mut self,
+        frame: &FrameInput<'_>,
+        tracked: &[TrackedBox],
+        focus: Option<&DetectorFocus>,
+        zoom: bool,
+    ) -> Result<DetectionRun, DetectorError> {
         let started = Instant::now();
         if self.mode == DetectionMode::FullFrame {
             return self.run_tiles(frame, &[], Vec::new(), Vec::new(), Duration::ZERO);
         }
         self.ensure_grid(frame.width, frame.height)?;
         let (hints, hints_stamp) = focus.map_or((&[][..], f64::NEG_INFINITY), |f| (&f.hints[..], f.stamp_s));
-        let targets = self.zoom.targets(tracked, hints, hints_stamp, frame.stamp_s);
+        let targets =
+            if zoom { self.zoom.targets(tracked, hints, hints_stamp, frame.stamp_s) } else { Vec::new() };
         self.zoom_candidates = self.zoom.tiles(&targets, frame.width, frame.height);
         let ages = self.zoom_ages.advance(&self.zoom_candidates);
         let priority: Vec<f32> = ages.iter().map(|&a| self.zoom.attention_weight + a as f32).collect();
