@@ -95,40 +95,7 @@ fn describe(t: &ValueType) -> String {
 impl SsdModel {
     /// Loads the model at `path` on `runtime` and checks its interface.
     pub fn load(runtime: &OnnxRuntime, path: &Path, options: SessionOptions) -> Result<Self, DetectorError> {
-        if !path.is_file() {
-            return Err(DetectorError::ModelMissing { path: path.to_owned() });
-        }
-        let load_err = |e: &dyn std::fmt::Display| DetectorError::ModelLoad {
-            path: path.to_owned(),
-            message: e.to_string(),
-        };
-        let mut builder = Session::builder(runtime.environment()).map_err(|e| load_err(&e))?;
-        builder =
-            builder.with_optimization_level(GraphOptimizationLevel::Level3).map_err(|e| load_err(&e))?;
-        if options.intra_threads > 0 {
-            builder = builder.with_intra_threads(options.intra_threads).map_err(|e| load_err(&e))?;
-        }
-        let provider_err = |e: &dyn std::fmt::Display| DetectorError::ExecutionProvider {
-            provider: options.provider.name().to_owned(),
-            library: runtime.library().to_owned(),
-            message: e.to_string(),
-        };
-        match options.provider {
-            ExecutionProvider::Cpu => {}
-            ExecutionProvider::Cuda => {
-                let ep =
-                    ort::ep::CUDA::default().with_device_id(options.device_id).build().error_on_failure();
-                builder = builder.with_execution_providers([ep]).map_err(|e| provider_err(&e))?;
-            }
-            ExecutionProvider::Tensorrt => {
-                let trt =
-                    ort::ep::TensorRT::default().with_device_id(options.device_id).build().error_on_failure();
-                let cuda =
-                    ort::ep::CUDA::default().with_device_id(options.device_id).build().error_on_failure();
-                builder = builder.with_execution_providers([trt, cuda]).map_err(|e| provider_err(&e))?;
-            }
-        }
-        let session = builder.commit_from_file(path).map_err(|e| load_err(&e))?;
+        let session = open_session(runtime, path, options)?;
         let max_detections = check_interface(&session)
             .map_err(|problem| DetectorError::ModelInterface { path: path.to_owned(), problem })?;
         Ok(Self { session, path: path.to_owned(), max_detections })
@@ -243,4 +210,44 @@ fn check_interface(session: &Session) -> Result<usize, String> {
         }
     }
     Ok(slots.unwrap_or(100) as usize)
+}
+
+/// An ONNX Runtime session on the model at `path`, with the execution provider `options` asks
+/// for (any network format: the SSD and the YOLO models open alike).
+pub(crate) fn open_session(
+    runtime: &OnnxRuntime,
+    path: &Path,
+    options: SessionOptions,
+) -> Result<Session, DetectorError> {
+    if !path.is_file() {
+        return Err(DetectorError::ModelMissing { path: path.to_owned() });
+    }
+    let load_err = |e: &dyn std::fmt::Display| DetectorError::ModelLoad {
+        path: path.to_owned(),
+        message: e.to_string(),
+    };
+    let mut builder = Session::builder(runtime.environment()).map_err(|e| load_err(&e))?;
+    builder = builder.with_optimization_level(GraphOptimizationLevel::Level3).map_err(|e| load_err(&e))?;
+    if options.intra_threads > 0 {
+        builder = builder.with_intra_threads(options.intra_threads).map_err(|e| load_err(&e))?;
+    }
+    let provider_err = |e: &dyn std::fmt::Display| DetectorError::ExecutionProvider {
+        provider: options.provider.name().to_owned(),
+        library: runtime.library().to_owned(),
+        message: e.to_string(),
+    };
+    match options.provider {
+        ExecutionProvider::Cpu => {}
+        ExecutionProvider::Cuda => {
+            let ep = ort::ep::CUDA::default().with_device_id(options.device_id).build().error_on_failure();
+            builder = builder.with_execution_providers([ep]).map_err(|e| provider_err(&e))?;
+        }
+        ExecutionProvider::Tensorrt => {
+            let trt =
+                ort::ep::TensorRT::default().with_device_id(options.device_id).build().error_on_failure();
+            let cuda = ort::ep::CUDA::default().with_device_id(options.device_id).build().error_on_failure();
+            builder = builder.with_execution_providers([trt, cuda]).map_err(|e| provider_err(&e))?;
+        }
+    }
+    builder.commit_from_file(path).map_err(|e| load_err(&e))
 }

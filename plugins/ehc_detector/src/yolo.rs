@@ -16,7 +16,6 @@
 use std::path::{Path, PathBuf};
 
 use ort::session::Session;
-use ort::session::builder::GraphOptimizationLevel;
 use ort::value::{TensorElementType, TensorRef, ValueType};
 
 use crate::error::DetectorError;
@@ -204,20 +203,11 @@ impl YoloModel {
         confidence_threshold: f32,
         nms_iou: f32,
     ) -> Result<Self, DetectorError> {
-        if !path.is_file() {
-            return Err(DetectorError::ModelMissing { path: path.to_owned() });
-        }
+        let session = crate::model::open_session(runtime, path, options)?;
         let load_err = |e: &dyn std::fmt::Display| DetectorError::ModelLoad {
             path: path.to_owned(),
             message: e.to_string(),
         };
-        let mut builder = Session::builder(runtime.environment()).map_err(|e| load_err(&e))?;
-        builder =
-            builder.with_optimization_level(GraphOptimizationLevel::Level3).map_err(|e| load_err(&e))?;
-        if options.intra_threads > 0 {
-            builder = builder.with_intra_threads(options.intra_threads).map_err(|e| load_err(&e))?;
-        }
-        let session = builder.commit_from_file(path).map_err(|e| load_err(&e))?;
         let interface = |problem: String| DetectorError::ModelInterface { path: path.to_owned(), problem };
         let (input_name, width, height, classes, anchors) = check_interface(&session).map_err(interface)?;
         let names = match names_file {
