@@ -153,45 +153,30 @@ hold_s = 10.0
 
 /// The paper: a 4-mile (6.4 km) round trip is about the limit of the 12000 mAh pack. Forward
 /// flight costs about what hover does (drag is small at 5 m/s), so at a 5 m/s cruise the
-/// round trip (about 21 minutes) takes the whole pack.
+/// round trip (about 21 minutes) takes the whole pack. Flown by direct velocity commands: the
+/// pack's physics is the subject, not the mission's battery failsafe (which turns the drone
+/// home before the pack is empty).
 #[test]
 fn a_four_mile_round_trip_is_about_the_battery_limit() {
-    let cfg = config_from(
-        "roundtrip",
-        "
-[scenario]
-name = 'roundtrip'
-description = '3.2 km out and back at 5 m/s'
-duration_s = 2000.0
-[mission]
-mode = 'waypoints'
-cruise_speed_m_s = 5.0
-# The pack's physics is the subject: the geofence and the battery failsafes stand aside.
-[mission.failsafe]
-max_distance_from_home_m = 5000.0
-battery_reserve = 0.01
-battery_critical = 0.0
-[[mission.waypoints]]
-position_m = [0.0, 0.0, 30.0]
-[[mission.waypoints]]
-position_m = [3218.0, 0.0, 30.0]
-[[mission.waypoints]]
-position_m = [0.0, 0.0, 30.0]
-",
-    );
-    let mut sim = Simulation::new(&cfg);
-    sim.step();
+    let cfg = config_from("roundtrip", CALM);
+    let mut sim = commanded_sim(&cfg);
+    take_off(&mut sim, 30.0);
+    let start = sim.truth().drone.position_m.truncate();
+    let out_m = 3218.0;
+    let from_start = |sim: &Simulation| sim.truth().drone.position_m.truncate().distance(start);
     let mut remaining_at_3km = None;
-    while sim.time_s() < 2000.0 && sim.truth().drone.battery.remaining > 0.0 {
+    command(&mut sim, VelocityCommand { forward_m_s: 5.0, ..Default::default() });
+    while from_start(&sim) < out_m && sim.truth().drone.battery.remaining > 0.0 {
         sim.step();
-        let d = &sim.truth().drone;
-        if remaining_at_3km.is_none() && d.position_m.x > 3000.0 {
-            remaining_at_3km = Some(d.battery.remaining);
+        if remaining_at_3km.is_none() && from_start(&sim) > 3000.0 {
+            remaining_at_3km = Some(sim.truth().drone.battery.remaining);
         }
-        let back = sim.app.world().resource::<ehc_mission::ScriptedMission>().complete;
-        if back {
-            break;
-        }
+        assert!(sim.time_s() < 2000.0, "still flying out");
+    }
+    command(&mut sim, VelocityCommand { forward_m_s: -5.0, ..Default::default() });
+    while from_start(&sim) > 20.0 && sim.truth().drone.battery.remaining > 0.0 {
+        sim.step();
+        assert!(sim.time_s() < 3000.0, "still flying back");
     }
     let d = &sim.truth().drone;
     let flown_km = d.distance_flown_m / 1000.0;
@@ -201,7 +186,8 @@ position_m = [0.0, 0.0, 30.0]
     assert!((0.4..0.6).contains(&half), "used {:.0}% by 3 km", 100.0 * half);
     // ... and the full 6.4 km round trip takes (nearly) all of it.
     assert!(used > 0.9, "used only {:.0}% for {flown_km:.1} km", 100.0 * used);
-    assert!(flown_km > 5.9, "flew {flown_km:.1} km");
+    // About the limit: the pack empties within the last tenth of the trip, or just makes it.
+    assert!((5.7..6.6).contains(&flown_km), "flew {flown_km:.2} km");
 }
 
 /// In a strong steady wind the drone still settles on its waypoints, downwind and upwind: the

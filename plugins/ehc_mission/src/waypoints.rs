@@ -296,7 +296,13 @@ mod tests {
                         velocity_m_s: Vec3::ZERO,
                         attitude: Quat::IDENTITY,
                         heading_rad: 0.0,
-                        battery: Default::default(),
+                        // A full pack: the failsafes watch the battery too.
+                        battery: BatteryState {
+                            voltage_v: 25.0,
+                            current_a: 0.0,
+                            remaining: 1.0,
+                            consumed_mah: 0.0,
+                        },
                         armed: true,
                         landed: false,
                     });
