@@ -1281,15 +1281,9 @@ mod tests {
         CameraGeometry { stabilised: true, ..CameraGeometry::new(1280, 720, 75.0, pitch_deg, 0.0) }
     }
 
-    fn herd_box(y_min: f32, y_max: f32) -> PixelBox {
-        PixelBox { x_min: 600.0, y_min, x_max: 700.0, y_max }
-    }
-
-    #[test]
-    fn a_prediction_on_a_counted_elephant_is_in_view_one_behind_a_nearer_elephant_is_not() {
-        let cam = camera(-53.0);
-        // 20 m up, nose north (ENU yaw 90°); the remembered member predicted 18 m ahead.
-        let vs = VehicleState {
+    /// 20 m up over the origin, nose north (ENU yaw 90°).
+    fn hovering_north() -> VehicleState {
+        VehicleState {
             stamp_s: 0.0,
             position_m: Vec3::new(0.0, 0.0, 20.0),
             velocity_m_s: Vec3::ZERO,
@@ -1298,7 +1292,18 @@ mod tests {
             battery: Default::default(),
             armed: true,
             landed: false,
-        };
+        }
+    }
+
+    fn herd_box(y_min: f32, y_max: f32) -> PixelBox {
+        PixelBox { x_min: 600.0, y_min, x_max: 700.0, y_max }
+    }
+
+    #[test]
+    fn a_prediction_on_a_counted_elephant_is_in_view_one_behind_a_nearer_elephant_is_not() {
+        let cam = camera(-53.0);
+        // 20 m up, nose north (ENU yaw 90°); the remembered member predicted 18 m ahead.
+        let vs = hovering_north();
         let p = Vec2::new(0.0, 18.0);
         let px = cam.project(p.extend(1.3), vs.position_m, vs.attitude).unwrap();
         let track = |id| Track {
@@ -1328,16 +1333,7 @@ mod tests {
     #[test]
     fn the_collar_is_projected_into_the_frame_for_the_detectors_zoom() {
         let cam = camera(-53.0);
-        let vs = VehicleState {
-            stamp_s: 0.0,
-            position_m: Vec3::new(0.0, 0.0, 20.0),
-            velocity_m_s: Vec3::ZERO,
-            attitude: Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
-            heading_rad: 0.0,
-            battery: Default::default(),
-            armed: true,
-            landed: false,
-        };
+        let vs = hovering_north();
         let noise = crate::herd_estimate::EstimateNoise::default();
         // A collar 18 m ahead, its fixes steady there.
         let mut e = HerdFilter::new(noise, Vec2::new(0.0, 18.0), 3.0, 0.5, 0.0);

@@ -268,6 +268,21 @@ fn command_waypoint(
 mod tests {
     use super::*;
 
+    /// An armed, airborne vehicle at rest at `position_m`, its pack full (the failsafes watch
+    /// the battery too).
+    fn flying(stamp_s: f64, position_m: Vec3, heading_rad: f32) -> VehicleState {
+        VehicleState {
+            stamp_s,
+            position_m,
+            velocity_m_s: Vec3::ZERO,
+            attitude: Quat::IDENTITY,
+            heading_rad,
+            battery: BatteryState { voltage_v: 25.0, current_a: 0.0, remaining: 1.0, consumed_mah: 0.0 },
+            armed: true,
+            landed: false,
+        }
+    }
+
     /// A flight controller whose telemetry comes at 10 Hz (ArduPilot's default stream rate) while
     /// the mission steps at 30 Hz: a 3 s hold lasts 3 s, not three times as long.
     #[test]
@@ -290,22 +305,7 @@ mod tests {
             (|step: Res<ControlStep>, mut out: MessageWriter<VehicleState>| {
                 // Every third step: 10 Hz.
                 if step.index.is_multiple_of(3) {
-                    out.write(VehicleState {
-                        stamp_s: step.elapsed_s(),
-                        position_m: Vec3::new(0.0, 0.0, 10.0),
-                        velocity_m_s: Vec3::ZERO,
-                        attitude: Quat::IDENTITY,
-                        heading_rad: 0.0,
-                        // A full pack: the failsafes watch the battery too.
-                        battery: BatteryState {
-                            voltage_v: 25.0,
-                            current_a: 0.0,
-                            remaining: 1.0,
-                            consumed_mah: 0.0,
-                        },
-                        armed: true,
-                        landed: false,
-                    });
+                    out.write(flying(step.elapsed_s(), Vec3::new(0.0, 0.0, 10.0), 0.0));
                 }
             })
             .in_set(EhcPhase::Sense),
@@ -352,22 +352,7 @@ mod tests {
         app.add_systems(
             FixedUpdate,
             (|ideal: Res<Ideal>, step: Res<ControlStep>, mut out: MessageWriter<VehicleState>| {
-                out.write(VehicleState {
-                    stamp_s: step.elapsed_s(),
-                    position_m: ideal.p,
-                    velocity_m_s: Vec3::ZERO,
-                    attitude: Quat::IDENTITY,
-                    heading_rad: ideal.heading,
-                    // A full pack: the failsafes watch the battery too.
-                    battery: BatteryState {
-                        voltage_v: 25.0,
-                        current_a: 0.0,
-                        remaining: 1.0,
-                        consumed_mah: 0.0,
-                    },
-                    armed: true,
-                    landed: false,
-                });
+                out.write(flying(step.elapsed_s(), ideal.p, ideal.heading));
             })
             .in_set(EhcPhase::Sense),
         );
