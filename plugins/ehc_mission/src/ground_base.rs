@@ -354,6 +354,15 @@ mod tests {
         }
     }
 
+    /// A farm of radius 500 m around the base, home at its centre.
+    fn farm_500m() -> WorldConfig {
+        WorldConfig {
+            base: GeoOrigin { lat_deg: 7.9, lon_deg: 80.7, alt_m: 100.0 },
+            home_m: [0.0, 0.0],
+            protected_area: ProtectedArea::Circle { center_m: [0.0, 0.0], radius_m: 500.0 },
+        }
+    }
+
     /// A collar that heard the beacon and falls silent raises one `collar_silent`, and one
     /// `collar_heard_again` when it comes back; one that stopped hearing the beacon (walking
     /// out of range, about to sleep) raises nothing.
@@ -361,11 +370,7 @@ mod tests {
     fn a_collar_silent_after_hearing_the_beacon_raises_an_alert() {
         let mut app = App::new();
         app.add_plugins((MinimalPlugins, EhcCorePlugin::simulated(30.0, 1)))
-            .insert_resource(WorldConfig {
-                base: GeoOrigin { lat_deg: 7.9, lon_deg: 80.7, alt_m: 100.0 },
-                home_m: [0.0, 0.0],
-                protected_area: ProtectedArea::Circle { center_m: [0.0, 0.0], radius_m: 500.0 },
-            })
+            .insert_resource(farm_500m())
             .add_plugins(GroundBasePlugin(GroundBaseConfig {
                 entry_margin_m: 0.0,
                 exit_margin_m: 20.0,
@@ -405,11 +410,7 @@ mod tests {
         let _ = std::fs::remove_file(&log_path);
         let mut app = App::new();
         app.add_plugins((MinimalPlugins, EhcCorePlugin::simulated(30.0, 1)))
-            .insert_resource(WorldConfig {
-                base: GeoOrigin { lat_deg: 7.9, lon_deg: 80.7, alt_m: 100.0 },
-                home_m: [0.0, 0.0],
-                protected_area: ProtectedArea::Circle { center_m: [0.0, 0.0], radius_m: 500.0 },
-            })
+            .insert_resource(farm_500m())
             .add_plugins(GroundBasePlugin(GroundBaseConfig {
                 entry_margin_m: 0.0,
                 exit_margin_m: 20.0,
